@@ -1,0 +1,31 @@
+# reflectfit — set-up, demo and tests.  `make demo` and `make test` do all set-up on a fresh machine.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test llvm clean benchmarks
+
+$(STAMP): pyproject.toml
+	@$(MAKE) --no-print-directory llvm
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	@touch $(STAMP)
+
+# Dr.Jit's LLVM backend needs a shared libLLVM >= 16 (Debian 12's default LLVM 15 fails at JIT time).
+llvm:
+	@sh tools/ensure_llvm.sh
+
+demo: $(STAMP)
+	$(BIN)/reflectfit demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+benchmarks: $(STAMP)
+	$(BIN)/python benchmarks/bench_render.py
+	$(BIN)/python benchmarks/bench_sampling.py
+
+clean:
+	rm -rf $(VENV) build *.egg-info

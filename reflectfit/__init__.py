@@ -1,0 +1,17 @@
+"""reflectfit — estimate and render spectral Torrance–Sparrow reflection models on Mitsuba 3.
+
+Data flow: :mod:`reflectfit.plugins` (the model, eq. (1) of Tanaka & Tominaga) →
+:mod:`reflectfit.sensors` (how the multi-band camera sees) → :mod:`reflectfit.scene` (what is seen) →
+:mod:`reflectfit.pipeline` (capture in, parameters out) → :mod:`reflectfit.commands` (the ``reflectfit`` CLI).
+
+Importing the package selects a spectral Mitsuba variant (``llvm_ad_spectral`` unless one is already set or
+``REFLECTFIT_VARIANT`` says otherwise) and registers the ``torrance_sparrow`` BSDF in it.
+"""
+
+from ._variant import ensure_variant, set_variant
+from .errors import InputError, ReflectfitError
+
+__version__ = "0.1.0"
+__all__ = ["ensure_variant", "set_variant", "ReflectfitError", "InputError", "__version__"]
+
+ensure_variant()

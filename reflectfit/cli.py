@@ -1,0 +1,72 @@
+"""The ``reflectfit`` command line (SPEC §4).
+
+Each sub-command lives in :mod:`reflectfit.commands` as a module with ``add_parser(subparsers)`` (which sets
+``func`` on its parser) and is listed in :data:`COMMANDS`. Errors meant for the user
+(:class:`~reflectfit.errors.ReflectfitError`) are printed on one line and exit with status 2; anything else is
+reported on one line as an internal error (status 1) — set ``REFLECTFIT_DEBUG=1`` for the traceback.
+"""
+
+import argparse
+import importlib
+import os
+import sys
+
+__all__ = ["main", "COMMANDS"]
+
+COMMANDS = ("simulate", "render", "estimate", "demo", "gonio", "compare", "export")
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line, like every other error
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def build_parser():
+    parser = _Parser(prog="reflectfit", description="Estimate and render spectral Torrance–Sparrow reflection "
+                     "models from multi-band captures (Mitsuba 3).")
+    from . import __version__
+
+    parser.add_argument("--version", action="version", version=f"reflectfit {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"reflectfit.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name == f"reflectfit.commands.{name}":
+                continue
+            raise
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv=None):
+    from .errors import ReflectfitError
+
+    debug = bool(os.environ.get("REFLECTFIT_DEBUG"))
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "func", None):
+            parser.print_help()
+            return 2
+        result = args.func(args)
+        return int(result or 0)
+    except ReflectfitError as exc:
+        if debug:
+            raise
+        print(f"reflectfit: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("reflectfit: interrupted", file=sys.stderr)
+        return 130
+    except Exception as exc:  # noqa: BLE001 - never a traceback for the user
+        if debug:
+            raise
+        msg = " ".join(str(exc).split())[:300] or type(exc).__name__
+        print(f"reflectfit: internal error: {type(exc).__name__}: {msg} (REFLECTFIT_DEBUG=1 shows the traceback)",
+              file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

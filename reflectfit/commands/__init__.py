@@ -1,0 +1,1 @@
+"""Sub-commands of the ``reflectfit`` command line; each module has ``add_parser(subparsers)``."""

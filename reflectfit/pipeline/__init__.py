@@ -1,0 +1,1 @@
+"""Estimation pipeline: one multi-band capture (or several) in, spectral Torrance–Sparrow parameters out."""

@@ -1,0 +1,259 @@
+"""What is seen: loading a Mitsuba XML scene for reflectfit (SPEC §3).
+
+* The object is the shape whose BSDF has ``id="object"``; with parameters, that BSDF is replaced by a
+  ``torrance_sparrow`` BSDF carrying them.
+* The sensor's film is replaced by a ``specfilm`` with the camera's bands, keeping width, height and the
+  reconstruction filter (box when the scene gives none).
+* Every point emitter gets the parameters' illuminant E(λ) as its radiant intensity.
+
+Spectra enter the scene as ``regular`` spectra on :data:`reflectfit.spectra.GRID_NM`, so that their values are
+differentiable parameters (``reflectance.values``, ``intensity.values``).
+"""
+
+import re
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ._files import require_readable
+from .errors import InputError
+from .spectra import GRID_NM, Spectrum
+
+__all__ = ["LoadedScene", "load_scene", "bsdf_xml", "spectrum_xml", "render_bands", "OBJECT_ID"]
+
+OBJECT_ID = "object"
+
+
+def _fmt(x):
+    return f"{float(x):.9g}"
+
+
+def spectrum_xml(name, spectrum, grid=GRID_NM):
+    """A ``<spectrum type="regular">`` element on ``grid`` for a :class:`Spectrum` (constant beyond its ends)."""
+    values = ", ".join(_fmt(v) for v in spectrum(grid))
+    return (f'<spectrum type="regular" name="{name}">'
+            f'<float name="wavelength_min" value="{_fmt(grid[0])}"/>'
+            f'<float name="wavelength_max" value="{_fmt(grid[-1])}"/>'
+            f'<string name="values" value="{values}"/></spectrum>')
+
+
+def bsdf_xml(params, *, bsdf_id=OBJECT_ID, indent=None):
+    """The Mitsuba XML ``<bsdf type="torrance_sparrow">`` element for :class:`~reflectfit.params.ModelParams`."""
+    parts = [f'<bsdf type="torrance_sparrow" id="{bsdf_id}">',
+             f'<float name="alpha" value="{_fmt(params.alpha)}"/>',
+             f'<float name="beta" value="{_fmt(params.beta)}"/>',
+             f'<float name="gamma" value="{_fmt(params.gamma)}"/>']
+    if isinstance(params.n, Spectrum):
+        parts.append(spectrum_xml("n", params.n))
+    else:
+        parts.append(f'<float name="n" value="{_fmt(params.n)}"/>')
+    parts.append(spectrum_xml("reflectance", params.reflectance))
+    parts.append("</bsdf>")
+    if indent is None:
+        return "".join(parts)
+    pad = " " * indent
+    return "\n".join([parts[0]] + [pad + p for p in parts[1:-1]] + [parts[-1]])
+
+
+def _substitute_defaults(root, overrides):
+    defaults = {}
+    for el in list(root):
+        if el.tag == "default":
+            defaults[el.get("name")] = el.get("value")
+    defaults.update({k: str(v) for k, v in (overrides or {}).items()})
+    pattern = re.compile(r"\$(\w+)")
+    for el in root.iter():
+        for k, v in list(el.attrib.items()):
+            if "$" in v:
+                el.set(k, pattern.sub(lambda m: defaults.get(m.group(1), m.group(0)), v))
+    for el in list(root):
+        if el.tag == "default":
+            root.remove(el)
+
+
+def _int_child(el, name, default):
+    for child in el:
+        if child.tag == "integer" and child.get("name") == name:
+            try:
+                return int(child.get("value"))
+            except (TypeError, ValueError):
+                raise InputError(f"film {name} '{child.get('value')}' is not an integer") from None
+    return default
+
+
+@dataclass
+class LoadedScene:
+    """A scene ready for reflectfit: the Mitsuba scene plus what the pipeline needs to know about it."""
+
+    scene: object
+    camera: object
+    path: str
+    width: int
+    height: int
+    xml: str
+    light_positions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    _band_order: list = None
+
+    @property
+    def object_shape(self):
+        for shape in self.scene.shapes():
+            bsdf = shape.bsdf()
+            if bsdf is not None and bsdf.id() == OBJECT_ID:
+                return shape
+        return None
+
+    @property
+    def object_bsdf(self):
+        shape = self.object_shape
+        return None if shape is None else shape.bsdf()
+
+
+def load_scene(path, camera, params=None, *, illuminant=None, defaults=None, integrator=None):
+    """Load a Mitsuba XML scene for the ``camera`` (a :class:`~reflectfit.sensors.Camera`).
+
+    Parameters
+    ----------
+    path : str or Path
+        Mitsuba 3 XML scene with one sensor, a shape whose BSDF has ``id="object"`` and point emitter(s).
+    camera : Camera
+        Its bands replace the scene's film (width, height and rfilter kept; box filter when none).
+    params : ModelParams, optional
+        Put on the object (BSDF) and on every point emitter (illuminant as radiant intensity).
+    illuminant : Spectrum, optional
+        Radiant intensity for the point emitters instead of ``params.illuminant``.
+    defaults : dict, optional
+        Values for the scene's ``$name`` defaults.
+    integrator : str or None
+        Replace the scene's integrator by this type (e.g. ``"direct"``) when given.
+    """
+    import mitsuba as mi
+
+    from ._variant import ensure_variant
+
+    ensure_variant()
+    require_readable(path, "scene file")
+    try:
+        tree = ET.parse(str(path))
+    except ET.ParseError as exc:
+        raise InputError(f"{path}: not valid XML ({exc})") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: cannot read scene ({exc})") from None
+    root = tree.getroot()
+    if root.tag != "scene":
+        raise InputError(f"{path}: root element must be <scene>")
+    _substitute_defaults(root, defaults)
+
+    # -- the object ----------------------------------------------------------------------------------------
+    obj = [el for el in root.iter("bsdf") if el.get("id") == OBJECT_ID]
+    if not obj:
+        raise InputError(f'{path}: no BSDF with id="{OBJECT_ID}" (the object to estimate or render)')
+    if len(obj) > 1:
+        raise InputError(f'{path}: more than one BSDF with id="{OBJECT_ID}"')
+    parent = {c: p for p in root.iter() for c in p}
+    if params is not None:
+        new = ET.fromstring(bsdf_xml(params))
+        p = parent[obj[0]]
+        idx = list(p).index(obj[0])
+        p.remove(obj[0])
+        p.insert(idx, new)
+    elif obj[0].get("type") != "torrance_sparrow":
+        raise InputError(f'{path}: the BSDF with id="{OBJECT_ID}" must be of type torrance_sparrow')
+
+    # -- the lights ----------------------------------------------------------------------------------------
+    points = [el for el in root.iter("emitter") if el.get("type") == "point"]
+    if not points:
+        raise InputError(f"{path}: no point emitter (<emitter type=\"point\">) in the scene")
+    intensity = illuminant if illuminant is not None else (params.illuminant if params is not None else None)
+    if intensity is not None:
+        for em in points:
+            for child in list(em):
+                if child.get("name") == "intensity":
+                    em.remove(child)
+            em.append(ET.fromstring(spectrum_xml("intensity", intensity)))
+
+    # -- the sensor / film ---------------------------------------------------------------------------------
+    sensors = [el for el in root.iter("sensor")]
+    if len(sensors) != 1:
+        raise InputError(f"{path}: expected exactly one <sensor>, found {len(sensors)}")
+    films = [c for c in sensors[0] if c.tag == "film"]
+    width, height, rfilter = 768, 576, None
+    if films:
+        width = _int_child(films[0], "width", width)
+        height = _int_child(films[0], "height", height)
+        rf = [c for c in films[0] if c.tag == "rfilter"]
+        rfilter = rf[0] if rf else None
+        sensors[0].remove(films[0])
+    film = ET.fromstring(f'<film type="specfilm"><integer name="width" value="{width}"/>'
+                         f'<integer name="height" value="{height}"/>'
+                         f'<string name="component_format" value="float32"/>'
+                         + "".join(camera.film_xml_children()) + "</film>")
+    film.append(rfilter if rfilter is not None else ET.fromstring('<rfilter type="box"/>'))
+    sensors[0].append(film)
+
+    if integrator is not None:
+        for el in [c for c in root if c.tag == "integrator"]:
+            root.remove(el)
+        root.insert(0, ET.fromstring(f'<integrator type="{integrator}"/>'))
+
+    xml = ET.tostring(root, encoding="unicode")
+    try:
+        scene = _load_string_in(xml, Path(path).resolve().parent)
+    except Exception as exc:  # noqa: BLE001 - Mitsuba raises RuntimeError with multi-line messages
+        msg = " ".join(str(exc).split())
+        msg = re.sub(r"^\[[^\]]*\]\s*", "", msg)
+        raise InputError(f"{path}: Mitsuba cannot load the scene ({msg[:300]})") from None
+
+    loaded = LoadedScene(scene=scene, camera=camera, path=str(path), width=width, height=height, xml=xml)
+    if loaded.object_shape is None:
+        raise InputError(f'{path}: the BSDF with id="{OBJECT_ID}" is not attached to any shape')
+    positions = []
+    for em in scene.emitters():
+        p = mi.traverse(em)
+        if "position" in p.keys():
+            positions.append(np.array(p["position"], dtype=float).ravel()[:3])
+    loaded.light_positions = np.array(positions).reshape(-1, 3)
+    return loaded
+
+
+def _load_string_in(xml, directory):
+    """Load an XML string with relative file paths (meshes, textures) resolved against ``directory``."""
+    import mitsuba as mi
+
+    resolver = mi.Thread.thread().file_resolver()
+    resolver.prepend(str(directory))
+    try:
+        return mi.load_string(xml)
+    finally:
+        try:
+            resolver.remove(str(directory))
+        except Exception:  # noqa: BLE001
+            pass
+
+
+def channel_order(loaded):
+    """The band names in the order of the rendered tensor's channels (specfilm may reorder them)."""
+    if loaded._band_order is None:
+        bitmap = loaded.scene.sensors()[0].film().bitmap()
+        loaded._band_order = list(bitmap.struct_().dtype().names)
+    return loaded._band_order
+
+
+def to_band_array(loaded, image):
+    """Reorder a rendered specfilm tensor (H, W, K) into the camera's band order, as numpy."""
+    order = channel_order(loaded)
+    arr = np.array(image)
+    idx = [order.index(b) for b in loaded.camera.band_names]
+    return arr[..., idx]
+
+
+def render_bands(loaded, *, spp=64, seed=0, params=None):
+    """Render ``loaded`` and return the band image (H, W, K) in the camera's band order (numpy float32)."""
+    import mitsuba as mi
+
+    image = mi.render(loaded.scene, params=params, spp=int(spp), seed=int(seed))
+    return to_band_array(loaded, image).astype(np.float32)
+
+
+__all__ += ["channel_order", "to_band_array"]
