@@ -1,0 +1,103 @@
+"""``reflectfit render`` — render estimated (or any) parameters in a scene: band EXR, sRGB PNG, CIE XYZ EXR."""
+
+import sys
+
+from ..errors import InputError
+from ._common import check_out_path, distance_to_object, positive_float, positive_int
+
+__all__ = ["add_parser", "run", "illuminant_for", "render_bands_for", "render_xyz_for", "render_png_for"]
+
+
+def add_parser(sub):
+    p = sub.add_parser("render", help="render parameters in a scene (bands EXR, sRGB PNG or XYZ EXR)",
+                       description="Put PARAMS.json's BSDF on the object and its illuminant (or --illuminant, "
+                       "scaled to the same CIE 1931 luminance) on every point light of SCENE.xml and render. "
+                       "OUT.exr holds the camera's bands; OUT.png an sRGB image of the spectral radiance "
+                       "(CIE 1931 2°, exposure: a white diffuser facing the light is white).")
+    p.add_argument("params", metavar="PARAMS.json")
+    p.add_argument("--scene", metavar="SCENE.xml", required=True)
+    p.add_argument("--camera", metavar="CAMERA.csv", default=None,
+                   help="camera CSV (SPEC §2); default: the built-in six-band camera")
+    p.add_argument("--out", metavar="OUT.exr|OUT.png", required=True)
+    p.add_argument("--xyz", metavar="XYZ.exr", default=None, help="also write CIE XYZ (channels X, Y, Z)")
+    p.add_argument("--illuminant", metavar="SPD.csv|NAME", default=None,
+                   help="relative SPD file or CIE/colour-science name (A, D65, FL11, LED-B3, ...)")
+    p.add_argument("--spp", type=positive_int, default=256)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--exposure", type=positive_float, default=1.0, help="PNG exposure multiplier (default 1)")
+    p.set_defaults(func=run)
+    return p
+
+
+def illuminant_for(params, illuminant=None):
+    """The radiant intensity to render with: ``params.illuminant``, or the SPD ``illuminant`` (Spectrum, file
+    path or name) scaled to the same CIE 1931 luminance ∫E ȳ dλ (SPEC §4)."""
+    from ..spectra import Spectrum, luminance, resolve_illuminant
+
+    if illuminant is None:
+        return params.illuminant
+    spd = illuminant if isinstance(illuminant, Spectrum) else resolve_illuminant(illuminant)
+    target, own = luminance(params.illuminant), luminance(spd)
+    if own <= 0:
+        raise InputError(f"illuminant '{spd.name}': zero luminance, cannot scale it")
+    return spd.scaled(target / own)
+
+
+def render_bands_for(params, scene_path, camera, *, illuminant=None, spp=256, seed=0):
+    """Band image (H, W, K) of ``params`` in ``scene_path`` through ``camera``."""
+    from ..scene import load_scene, render_bands
+
+    loaded = load_scene(scene_path, camera, params, illuminant=illuminant_for(params, illuminant))
+    return render_bands(loaded, spp=spp, seed=seed), loaded
+
+
+def render_xyz_for(params, scene_path, *, illuminant=None, spp=256, seed=0):
+    """CIE XYZ image (H, W, 3) of the spectral radiance, and the white luminance used for PNG exposure."""
+    from ..colorimetry import white_luminance
+    from ..scene import load_scene, render_bands
+    from ..sensors import xyz_camera
+
+    E = illuminant_for(params, illuminant)
+    loaded = load_scene(scene_path, xyz_camera(), params, illuminant=E)
+    xyz = render_bands(loaded, spp=spp, seed=seed)
+    return xyz, white_luminance(E, distance_to_object(loaded))
+
+
+def render_png_for(path, params, scene_path, *, illuminant=None, spp=256, seed=0, exposure=1.0):
+    """Render and write an sRGB PNG; returns the XYZ image."""
+    from ..colorimetry import write_png, xyz_to_srgb8
+
+    xyz, y_white = render_xyz_for(params, scene_path, illuminant=illuminant, spp=spp, seed=seed)
+    write_png(path, xyz_to_srgb8(xyz, y_white=y_white / exposure))
+    return xyz
+
+
+def run(args):
+    from ..params import read_params
+    from ..sensors import load_camera, write_exr
+
+    out = check_out_path(args.out, (".exr", ".png"))
+    xyz_out = check_out_path(args.xyz, (".exr",)) if args.xyz else None
+    params = read_params(args.params)
+    camera = load_camera(args.camera)
+    if args.illuminant is not None:
+        illuminant_for(params, args.illuminant)  # validate before rendering
+    written = []
+    if out.suffix.lower() == ".exr":
+        image, loaded = render_bands_for(params, args.scene, camera, illuminant=args.illuminant, spp=args.spp,
+                                         seed=args.seed)
+        write_exr(out, image, camera.band_names)
+        written.append(f"{out} ({loaded.width}×{loaded.height}, bands {','.join(camera.band_names)})")
+    xyz = None
+    if out.suffix.lower() == ".png":
+        xyz = render_png_for(out, params, args.scene, illuminant=args.illuminant, spp=args.spp, seed=args.seed,
+                             exposure=args.exposure)
+        written.append(f"{out} (sRGB)")
+    if xyz_out is not None:
+        if xyz is None:
+            xyz, _ = render_xyz_for(params, args.scene, illuminant=args.illuminant, spp=args.spp, seed=args.seed)
+        write_exr(xyz_out, xyz, ["X", "Y", "Z"])
+        written.append(f"{xyz_out} (CIE XYZ)")
+    how = f" under {args.illuminant}" if args.illuminant else ""
+    print(f"reflectfit render: wrote {'; '.join(written)}{how}, {args.spp} spp", file=sys.stdout)
+    return 0
