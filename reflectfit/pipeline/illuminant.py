@@ -1,0 +1,461 @@
+"""Illuminant recovery: the spectral power distribution E(λ) (up to scale) of a light from its K band values.
+
+In the dichromatic / Torrance–Sparrow decomposition the interface (highlight) component has the colour of the
+illuminant, so its band values are ``s_k = t · ∫ E(λ) c_k(λ) dλ`` with an unknown positive scale ``t``.  A
+six-band camera says little about a spectrum of 95 samples, so :func:`estimate_illuminant` chooses among
+physically parameterised families and measured spectra the member that best explains the band values:
+
+``planck``
+    Planckian radiators, CCT 1500–25000 K (Planck's law, ``colour.colorimetry.planck_law``, the function
+    behind ``colour.sd_blackbody``).
+``daylight``
+    CIE daylight on the daylight locus, CCT 4000–25000 K (``colour.temperature.CCT_to_xy_CIE_D`` and
+    ``colour.sd_CIE_illuminant_D_series``; CIE 015:2018 §4.1).
+``led``
+    Phosphor-converted white LEDs, a parametric model written for this project: a blue InGaN emission
+    (Gaussian of centre 435–475 nm, width σ 6–20 nm) plus a broad phosphor emission (a Gaussian with different
+    widths below and above its peak, peak 520–640 nm), 6 parameters; the fit is regularised towards typical
+    values so that six band values can fix it.
+``measured``
+    Tabulated spectra of colour-science 0.4.7: ``colour.SDS_ILLUMINANTS`` (CIE illuminants, CIE 015:2018
+    tables: A, B, C, D series, E, FL1–FL12, FL3.1–FL3.15, HP1–HP5, LED-B1…V2, ISO 7589 ones) and
+    ``colour.SDS_LIGHT_SOURCES`` (measured lamps from the RIT / Pointer, NIST CQS and Philips sets:
+    fluorescent, discharge, incandescent, LED), each with only its scale free.
+
+Hold-out
+    The spectra the project uses as *test* illuminants (:data:`HELD_OUT_TEST_SPECTRA`: CIE A, D50, D65, D75,
+    FL1–FL12, HP1–HP5, LED-B1–LED-B5) are removed from the measured candidates by default, together with any
+    measured candidate within :data:`NEAR_DUPLICATE_DEG` of one of them (spectral angle 400–700 nm), so a
+    test never fits a spectrum to itself.  A, D50, D65 and D75 remain reachable through the continuous
+    ``planck`` and ``daylight`` families, which is the point of having them.  Pass ``exclude=()`` to use every
+    measured spectrum (for real captures).
+
+Selection
+    Each candidate is scaled by least squares; its score is the relative residual
+    ``‖s − t·A e‖ / ‖s‖`` plus :data:`COMPLEXITY_PENALTY` per free shape parameter.  The winner is then
+    refined by a low-order smooth multiplicative correction ``E = E0 · (1 + Σ_j a_j P_j(x))`` (Legendre
+    polynomials ``P_j`` of the wavelength mapped to −1..1, ridge-regularised) which corrects its colour
+    without adding spectral detail the bands cannot see.
+
+Also defined: :func:`illuminant_refinement_basis` (a linear basis around an estimate for later autodiff
+refinement), and the evaluation helpers :func:`spectral_angle_deg`, :func:`white_point_delta_e00`,
+:func:`smoothed_angle_deg` used by the tests and ``benchmarks/bench_spectral_priors.py``.
+
+References
+----------
+CIE 015:2018 Colorimetry, 4th ed. (daylight, Planckian radiator).
+Tominaga, S. & Wandell, B. A. (1989). Standard surface-reflectance model and illuminant estimation.
+JOSA A 6(4), 576–584 (the highlight carries the illuminant colour).
+"""
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+
+import numpy as np
+
+from ..errors import InputError
+from ..spectra import GRID_NM, Spectrum
+
+__all__ = [
+    "IlluminantEstimate",
+    "estimate_illuminant",
+    "illuminant_refinement_basis",
+    "measured_candidates",
+    "band_matrix",
+    "spectral_angle_deg",
+    "smoothed_angle_deg",
+    "white_point_delta_e00",
+    "HELD_OUT_TEST_SPECTRA",
+    "NEAR_DUPLICATE_DEG",
+    "COMPLEXITY_PENALTY",
+]
+
+#: Spectra used as test illuminants; excluded (with near-duplicates) from the measured candidates by default.
+HELD_OUT_TEST_SPECTRA = (
+    ("A", "D50", "D65", "D75")
+    + tuple(f"FL{i}" for i in range(1, 13))
+    + tuple(f"HP{i}" for i in range(1, 6))
+    + tuple(f"LED-B{i}" for i in range(1, 6))
+)
+
+#: A measured candidate within this spectral angle (degrees, 400–700 nm) of an excluded spectrum is excluded too.
+NEAR_DUPLICATE_DEG = 1.5
+
+#: Score added per free shape parameter of a candidate (units of relative residual).
+COMPLEXITY_PENALTY = 0.004
+
+#: Ridge weight of the smooth correction's non-constant Legendre coefficients.
+_RIDGE = 0.05
+
+_VISIBLE = (GRID_NM >= 400.0) & (GRID_NM <= 700.0)
+
+
+@dataclass
+class IlluminantEstimate:
+    """Result of :func:`estimate_illuminant`.
+
+    Attributes
+    ----------
+    spectrum : Spectrum
+        E(λ) on :data:`reflectfit.spectra.GRID_NM` (nm), scaled so that ``∫ E c_k dλ`` matches the band values
+        in least squares (same units as the band values).
+    family : str
+        ``"planck"``, ``"daylight"``, ``"led"`` or ``"measured"``.
+    parameters : dict
+        Family parameters (``cct_K``; LED centres/widths in nm; ``name`` of a measured spectrum) and the
+        smooth-correction coefficients ``correction``.
+    residual : float
+        Relative band residual ``‖s − ∫E c‖ / ‖s‖`` of the returned spectrum (dimensionless).
+    candidates : list of (str, float)
+        Every candidate tried with its score (relative residual + complexity penalty), best first.
+    """
+
+    spectrum: Spectrum
+    family: str
+    parameters: dict
+    residual: float
+    candidates: list = field(default_factory=list)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# helpers
+
+def band_matrix(camera, grid=GRID_NM):
+    """Matrix ``A`` of shape (K, W) with ``A @ E = ∫ E(λ) c_k(λ) dλ`` for E tabulated on ``grid`` (nm).
+
+    Uses the camera's own integration (:meth:`Camera.band_values`: linear interpolation, trapezoidal rule).
+    """
+    return np.asarray(camera.band_values(grid, np.eye(grid.size)), float).T
+
+
+def _check_band_values(band_values, camera, what="band values"):
+    s = np.asarray(band_values, dtype=float)
+    if s.ndim != 1 or s.size != camera.num_bands:
+        raise InputError(f"{what}: expected {camera.num_bands} values (one per band of {camera.name}), "
+                         f"got shape {s.shape}")
+    if not np.all(np.isfinite(s)):
+        raise InputError(f"{what}: contains NaN or infinite values")
+    if np.any(s < 0) or not np.any(s > 0):
+        raise InputError(f"{what}: must be non-negative and not all zero")
+    return s
+
+
+def _to_grid(wavelengths_nm, values):
+    return np.interp(GRID_NM, np.asarray(wavelengths_nm, float), np.asarray(values, float))
+
+
+def _fit_scale(A, e, s):
+    """Least-squares scale t of ``A e`` to ``s`` and the relative residual."""
+    p = A @ e
+    pp = float(p @ p)
+    if not np.isfinite(pp) or pp <= 0:
+        return 0.0, np.inf
+    t = float(p @ s) / pp
+    if t <= 0:
+        return 0.0, np.inf
+    return t, float(np.linalg.norm(s - t * p) / np.linalg.norm(s))
+
+
+# --------------------------------------------------------------------------------------------------------------
+# families
+
+def _planck(cct_K):
+    from colour.colorimetry import planck_law
+
+    return np.asarray(planck_law(GRID_NM * 1e-9, float(cct_K)), float).ravel()
+
+
+@lru_cache(maxsize=1)
+def _daylight_table():
+    """CIE daylight on a grid of reciprocal CCT (MK⁻¹) from 4000 K to 25000 K, relative (peak 1)."""
+    import colour
+    from colour.temperature import CCT_to_xy_CIE_D
+
+    mireds = np.linspace(1e6 / 25000.0, 1e6 / 4000.0, 211)
+    rows = []
+    for m in mireds:
+        sd = colour.sd_CIE_illuminant_D_series(CCT_to_xy_CIE_D(1e6 / m))
+        v = _to_grid(sd.wavelengths, sd.values)
+        rows.append(v / v.max())
+    return mireds, np.array(rows)
+
+
+def _daylight(cct_K):
+    mireds, table = _daylight_table()
+    m = np.clip(1e6 / float(cct_K), mireds[0], mireds[-1])
+    i = int(np.clip(np.searchsorted(mireds, m) - 1, 0, mireds.size - 2))
+    f = (m - mireds[i]) / (mireds[i + 1] - mireds[i])
+    return (1 - f) * table[i] + f * table[i + 1]
+
+
+#: LED model parameters: name, typical value, prior sd, lower, upper (nm or dimensionless).
+_LED_PARAMS = (
+    ("blue_peak_nm", 452.0, 8.0, 435.0, 475.0),
+    ("blue_sigma_nm", 10.5, 3.0, 6.0, 20.0),
+    ("blue_ratio", 1.0, 1.5, 0.05, 6.0),
+    ("phosphor_peak_nm", 575.0, 30.0, 520.0, 640.0),
+    ("phosphor_sigma_short_nm", 50.0, 20.0, 20.0, 110.0),
+    ("phosphor_sigma_long_nm", 62.0, 15.0, 30.0, 110.0),
+)
+
+
+def _led(p):
+    lb, sb, r, lp, sl, sr = p
+    x = GRID_NM
+    blue = np.exp(-0.5 * ((x - lb) / sb) ** 2)
+    s = np.where(x < lp, sl, sr)
+    return r * blue + np.exp(-0.5 * ((x - lp) / s) ** 2)
+
+
+def _fit_one_parameter(shape_fn, A, s, lo_K, hi_K):
+    """Best CCT (K) of a one-parameter family: grid search in mireds, then bounded Brent refinement."""
+    from scipy.optimize import minimize_scalar
+
+    grid = np.linspace(1e6 / hi_K, 1e6 / lo_K, 60)
+    res = [_fit_scale(A, shape_fn(1e6 / m), s)[1] for m in grid]
+    j = int(np.argmin(res))
+    a, b = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
+    opt = minimize_scalar(lambda m: _fit_scale(A, shape_fn(1e6 / m), s)[1], bounds=(a, b), method="bounded",
+                          options={"xatol": 1e-3})
+    m = float(opt.x) if opt.fun <= res[j] else float(grid[j])
+    return 1e6 / m
+
+
+def _fit_led(A, s):
+    """LED model parameters: band residual plus a weak Gaussian prior on the parameters (least squares)."""
+    from scipy.optimize import least_squares
+
+    mu = np.array([p[1] for p in _LED_PARAMS])
+    sd = np.array([p[2] for p in _LED_PARAMS])
+    lo = np.array([p[3] for p in _LED_PARAMS])
+    hi = np.array([p[4] for p in _LED_PARAMS])
+    sn = s / np.linalg.norm(s)
+    prior_weight = 0.05
+
+    def resid(p):
+        e = _led(p)
+        q = A @ e
+        t = float(q @ sn) / float(q @ q)
+        return np.concatenate([sn - t * q, prior_weight * (p - mu) / sd])
+
+    best = None
+    for lp in (545.0, 575.0, 605.0):
+        for r in (0.4, 1.5):
+            x0 = mu.copy()
+            x0[3], x0[2] = lp, r
+            sol = least_squares(resid, x0, bounds=(lo, hi), x_scale=sd)
+            if best is None or sol.cost < best.cost:
+                best = sol
+    return best.x
+
+
+# --------------------------------------------------------------------------------------------------------------
+# measured candidates
+
+def spectral_angle_deg(a, b, mask=_VISIBLE):
+    """Angle in degrees between two spectra on :data:`GRID_NM`, over ``mask`` (default 400–700 nm)."""
+    a, b = np.asarray(a, float)[mask], np.asarray(b, float)[mask]
+    c = float(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b))
+    return float(np.degrees(np.arccos(np.clip(c, -1.0, 1.0))))
+
+
+def _gaussian_smooth(v, sigma_nm):
+    step = GRID_NM[1] - GRID_NM[0]
+    half = int(np.ceil(4 * sigma_nm / step))
+    k = np.exp(-0.5 * (np.arange(-half, half + 1) * step / sigma_nm) ** 2)
+    padded = np.pad(np.asarray(v, float), half, mode="edge")
+    return np.convolve(padded, k / k.sum(), mode="valid")
+
+
+def smoothed_angle_deg(a, b, sigma_nm=20.0):
+    """Spectral angle (degrees, 400–700 nm) after smoothing both spectra with a Gaussian of σ ``sigma_nm``."""
+    return spectral_angle_deg(_gaussian_smooth(a, sigma_nm), _gaussian_smooth(b, sigma_nm))
+
+
+def white_point_delta_e00(a, b):
+    """CIEDE2000 difference between the white points of two illuminants on :data:`GRID_NM`.
+
+    XYZ under the CIE 1931 2° observer, each normalised to Y = 100, converted with ``colour.XYZ_to_Lab``
+    (its default reference white, CIE D65) and compared with ``colour.delta_E(..., method='CIE 2000')``.
+    """
+    import colour
+
+    cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"]
+    xyz_bar = np.array([np.interp(GRID_NM, cmfs.wavelengths, cmfs.values[:, i], left=0, right=0)
+                        for i in range(3)])
+    labs = []
+    for v in (a, b):
+        xyz = np.trapezoid(xyz_bar * np.asarray(v, float), GRID_NM, axis=1)
+        labs.append(colour.XYZ_to_Lab(xyz / xyz[1]))
+    return float(colour.delta_E(labs[0], labs[1], method="CIE 2000"))
+
+
+@lru_cache(maxsize=1)
+def _all_measured():
+    import colour
+
+    out = {}
+    for source in (colour.SDS_ILLUMINANTS, colour.SDS_LIGHT_SOURCES):
+        for name, sd in source.items():
+            if name in out or name == "E":
+                continue
+            v = _to_grid(sd.wavelengths, sd.values)
+            if np.all(np.isfinite(v)) and v.max() > 0:
+                out[name] = v / v.max()
+    return out
+
+
+def measured_candidates(exclude=HELD_OUT_TEST_SPECTRA, *, near_duplicate_deg=NEAR_DUPLICATE_DEG):
+    """The measured candidate spectra (colour-science 0.4.7) after the hold-out.
+
+    Parameters
+    ----------
+    exclude : iterable of str
+        Names (case-insensitive) of ``colour.SDS_ILLUMINANTS`` / ``colour.SDS_LIGHT_SOURCES`` spectra to leave
+        out; any candidate within ``near_duplicate_deg`` (spectral angle, 400–700 nm) of a left-out spectrum is
+        left out too.
+    near_duplicate_deg : float
+        Near-duplicate threshold in degrees.
+
+    Returns
+    -------
+    dict of str -> array of shape (W,)
+        Relative spectra (peak 1) on :data:`GRID_NM`.
+    """
+    allm = _all_measured()
+    lower = {k.lower(): k for k in allm}
+    excluded = [lower[n.lower()] for n in exclude if n.lower() in lower]
+    unknown = [n for n in exclude if n.lower() not in lower]
+    if unknown:
+        raise InputError(f"exclude: unknown spectrum name(s) {', '.join(map(str, unknown))}")
+    refs = [allm[k] for k in excluded]
+    out = {}
+    for name, v in allm.items():
+        if name in excluded:
+            continue
+        if any(spectral_angle_deg(v, r) < near_duplicate_deg for r in refs):
+            continue
+        out[name] = v
+    return out
+
+
+# --------------------------------------------------------------------------------------------------------------
+# smooth correction and refinement basis
+
+def _legendre_factors(degree):
+    from numpy.polynomial import legendre
+
+    x = 2.0 * (GRID_NM - GRID_NM[0]) / (GRID_NM[-1] - GRID_NM[0]) - 1.0
+    return np.array([legendre.legval(x, np.eye(degree + 1)[j]) for j in range(degree + 1)]).T
+
+
+def illuminant_refinement_basis(spectrum, degree=3):
+    """A low-dimensional linear basis around an illuminant estimate.
+
+    Columns are ``E0(λ) · P_j(x)``, ``j = 0..degree``, with ``P_j`` the Legendre polynomials of
+    ``x = 2 (λ − 360 nm) / 470 nm − 1`` (−1..1 over :data:`GRID_NM`); ``E = basis @ a`` with ``a = (1, 0, …)``
+    gives back ``E0``, and other ``a`` change its colour smoothly (a later autodiff refinement adjusts ``a``).
+
+    Parameters
+    ----------
+    spectrum : Spectrum
+        The estimate E0 (any grid; it is put on :data:`GRID_NM`).
+    degree : int
+        Highest polynomial degree (≥ 0).
+
+    Returns
+    -------
+    ndarray of shape (len(GRID_NM), degree + 1)
+    """
+    if int(degree) < 0:
+        raise InputError("degree: must be ≥ 0")
+    e0 = spectrum(GRID_NM)
+    return e0[:, None] * _legendre_factors(int(degree))
+
+
+def _smooth_correction(A, e0, s, degree):
+    """Coefficients a (a_0 = scale) of E = E0 · Σ a_j P_j fitted to s with a ridge on a_1.. relative to a_0."""
+    if degree <= 0:
+        t, _ = _fit_scale(A, e0, s)
+        return np.array([t])
+    B = A @ (e0[:, None] * _legendre_factors(degree))          # (K, J)
+    t, _ = _fit_scale(A, e0, s)
+    # ridge: || s - B a ||² + ρ² ||B_0|| ² t² Σ_{j≥1} a_j² / t²  (ρ relative to the band signal)
+    rho = _RIDGE * np.linalg.norm(B[:, 0])
+    M = np.vstack([B, rho * np.eye(degree + 1)[1:]])
+    rhs = np.concatenate([s, np.zeros(degree)])
+    a, *_ = np.linalg.lstsq(M, rhs, rcond=None)
+    factor = _legendre_factors(degree) @ a
+    if a[0] <= 0 or np.any(factor[_VISIBLE] <= 0.05 * a[0]):
+        return np.array([t] + [0.0] * degree)
+    return a
+
+
+# --------------------------------------------------------------------------------------------------------------
+# estimator
+
+def estimate_illuminant(band_values, camera, *, exclude=HELD_OUT_TEST_SPECTRA, families=("planck", "daylight",
+                        "led", "measured"), correction_degree=3):
+    """Estimate an illuminant's spectral power distribution from its band values.
+
+    Parameters
+    ----------
+    band_values : array_like of shape (K,)
+        ``s_k = t ∫ E(λ) c_k(λ) dλ`` (λ in nm) for an unknown positive ``t``, e.g. the interface component of
+        a highlight. Non-negative, finite, not all zero.
+    camera : reflectfit.sensors.camera.Camera
+        The K-band camera that measured them.
+    exclude : iterable of str, optional
+        Measured spectra (and their near-duplicates) not to use as candidates; default
+        :data:`HELD_OUT_TEST_SPECTRA`. ``()`` uses all of colour-science's spectra.
+    families : iterable of str, optional
+        Which of ``planck``, ``daylight``, ``led``, ``measured`` to try.
+    correction_degree : int, optional
+        Degree of the smooth multiplicative correction applied to the winner (0: none).
+
+    Returns
+    -------
+    IlluminantEstimate
+
+    Raises
+    ------
+    reflectfit.errors.InputError
+        Band values of the wrong length, NaN/inf, negative or all zero; unknown names in ``exclude``.
+    """
+    s = _check_band_values(band_values, camera, "illuminant band values")
+    A = band_matrix(camera)
+    families = tuple(families)
+    unknown = set(families) - {"planck", "daylight", "led", "measured"}
+    if unknown or not families:
+        raise InputError(f"families: unknown or empty ({', '.join(sorted(unknown))})")
+
+    tried = []   # (score, residual, family, params, shape)
+
+    def add(family, params, e, n_params, label):
+        _, r = _fit_scale(A, e, s)
+        tried.append((r + COMPLEXITY_PENALTY * n_params, r, family, params, e, label))
+
+    if "planck" in families:
+        T = _fit_one_parameter(_planck, A, s, 1500.0, 25000.0)
+        e = _planck(T)
+        add("planck", {"cct_K": T}, e / e.max(), 1, f"planck {T:.0f} K")
+    if "daylight" in families:
+        T = _fit_one_parameter(_daylight, A, s, 4000.0, 25000.0)
+        add("daylight", {"cct_K": T}, _daylight(T), 1, f"daylight {T:.0f} K")
+    if "led" in families:
+        p = _fit_led(A, s)
+        e = _led(p)
+        add("led", {name: float(v) for (name, *_), v in zip(_LED_PARAMS, p)}, e / e.max(), len(p), "led")
+    if "measured" in families:
+        for name, e in measured_candidates(tuple(exclude)).items():
+            add("measured", {"name": name}, e, 0, f"measured {name}")
+
+    tried.sort(key=lambda row: row[0])
+    _, _, family, params, e0, _ = tried[0]
+    a = _smooth_correction(A, e0, s, int(correction_degree))
+    e = e0 * (_legendre_factors(a.size - 1) @ a)
+    e = np.maximum(e, 0.0)
+    t, r = _fit_scale(A, e, s)
+    params = dict(params, correction=[float(x / a[0]) for x in a[1:]])
+    return IlluminantEstimate(Spectrum(GRID_NM, t * e, name=f"estimated illuminant ({family})"), family, params,
+                              r, [(row[5], float(row[0])) for row in tried])
