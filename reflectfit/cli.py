@@ -42,7 +42,11 @@ def build_parser():
 def main(argv=None):
     from .errors import ReflectfitError
 
+    import warnings
+
     debug = bool(os.environ.get("REFLECTFIT_DEBUG"))
+    if not debug:
+        warnings.formatwarning = lambda message, category, *args, **kwargs: f"reflectfit: warning: {message}\n"
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

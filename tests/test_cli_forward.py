@@ -161,3 +161,13 @@ def test_demo_runs(tmp_path):
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "demo" / "capture.exr").is_file()
     assert "capture" in r.stdout
+
+
+def test_camera_beyond_mitsuba_range_is_clipped_with_warning(tmp_path, small_sphere):
+    cam = tmp_path / "wide.csv"
+    cam.write_text("wavelength,a,b\n300,1,0\n400,1,0.5\n700,0.5,1\n1000,0,1\n")
+    out = tmp_path / "w.exr"
+    r = run_cli("simulate", small_sphere, "--camera", cam, "--params", PARAMS, "--out", out, "--spp", 4)
+    assert r.returncode == 0, r.stderr
+    assert "warning" in r.stderr and "'b'" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert out.is_file()

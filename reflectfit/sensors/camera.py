@@ -138,10 +138,9 @@ class Camera:
             raise InputError(f"{path}: wavelength column is not increasing (row {bad + 1})")
         if np.any(data[:, 1:] < 0):
             raise InputError(f"{path}: negative spectral sensitivity")
-        if wl[0] < MITSUBA_RANGE_NM[0] - 1e-9 or wl[-1] > MITSUBA_RANGE_NM[1] + 1e-9:
-            raise InputError(f"{path}: wavelengths must lie within Mitsuba's spectral range "
-                             f"{MITSUBA_RANGE_NM[0]:g}–{MITSUBA_RANGE_NM[1]:g} nm")
         sens = data[:, 1:].T
+        if wl[0] < MITSUBA_RANGE_NM[0] - 1e-9 or wl[-1] > MITSUBA_RANGE_NM[1] + 1e-9:
+            wl, sens = _clip_to_mitsuba_range(path, wl, sens, names)
         if np.any(sens.max(axis=1) <= 0):
             raise InputError(f"{path}: band '{names[int(np.argmin(sens.max(axis=1)))]}' is zero everywhere")
         return cls(wl, sens, names, name=str(path))
@@ -151,6 +150,27 @@ class Camera:
             fh.write("wavelength," + ",".join(self.band_names) + "\n")
             for j, w in enumerate(self.wavelengths_nm):
                 fh.write(f"{w:g}," + ",".join(f"{v:.8g}" for v in self.sensitivities[:, j]) + "\n")
+
+
+def _clip_to_mitsuba_range(path, wl, sens, names):
+    """Restrict a table to Mitsuba's spectral range (360–830 nm), warning when a band loses sensitivity."""
+    import warnings
+
+    lo, hi = MITSUBA_RANGE_NM
+    inside = (wl >= lo) & (wl <= hi)
+    grid = np.unique(np.concatenate([[lo, hi], wl[inside]]))
+    grid = grid[(grid >= max(lo, wl[0])) & (grid <= min(hi, wl[-1]))]
+    if grid.size < 2:
+        raise InputError(f"{path}: no wavelengths within Mitsuba's spectral range {lo:g}–{hi:g} nm")
+    clipped = np.array([np.interp(grid, wl, s) for s in sens])
+    full = np.trapezoid(sens, wl, axis=1)
+    kept = np.trapezoid(clipped, grid, axis=1)
+    lost = 1.0 - kept / np.maximum(full, 1e-300)
+    worst = int(np.argmax(lost))
+    if lost[worst] > 1e-3:
+        warnings.warn(f"{path}: sensitivity outside Mitsuba's range {lo:g}–{hi:g} nm is ignored (band "
+                      f"'{names[worst]}' loses {100 * lost[worst]:.1f} % of its integral)", stacklevel=3)
+    return grid, clipped
 
 
 def default_camera():
