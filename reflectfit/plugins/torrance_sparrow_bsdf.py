@@ -40,6 +40,7 @@ import mitsuba as mi
 
 __all__ = [
     "TorranceSparrowBSDF",
+    "bsdf_class",
     "facet_distribution",
     "geometric_attenuation",
     "fresnel_dielectric",
@@ -85,8 +86,13 @@ def _sigma(gamma_rad):
     return gamma_rad * (1.0 / math.sqrt(2.0 * _LN2))
 
 
-class TorranceSparrowBSDF(mi.BSDF):
-    """Spectral Torrance–Sparrow BSDF (SPEC §1). See the module docstring for parameters and sampling."""
+class _TorranceSparrowMethods:
+    """The methods of the BSDF, independent of the Mitsuba variant.
+
+    A Python BSDF must derive from the ``mi.BSDF`` of the variant it is used in (``mitsuba.llvm_ad_spectral.BSDF``
+    and ``mitsuba.scalar_spectral.BSDF`` are different classes; nanobind allows a single base), so
+    :func:`bsdf_class` copies these methods into a subclass of the current variant's ``mi.BSDF``. Everything here
+    looks ``mi.*`` up at call time."""
 
     def __init__(self, props):
         mi.BSDF.__init__(self, props)
@@ -234,6 +240,28 @@ class TorranceSparrowBSDF(mi.BSDF):
                 f"n={self.m_n}, reflectance={self.m_reflectance}]")
 
 
+_CLASSES = {}
+
+
+def bsdf_class():
+    """The ``torrance_sparrow`` BSDF class of the current Mitsuba variant (a subclass of its ``mi.BSDF``),
+    created once per variant."""
+    variant = mi.variant()
+    cls = _CLASSES.get(variant)
+    if cls is None:
+        methods = {k: v for k, v in vars(_TorranceSparrowMethods).items()
+                   if not (k.startswith("__") and k != "__init__")}
+        methods["__doc__"] = ("Spectral Torrance–Sparrow BSDF (SPEC §1). See the module docstring for parameters "
+                              "and sampling.")
+        methods["__module__"] = __name__
+        cls = type("TorranceSparrowBSDF", (mi.BSDF,), methods)
+        _CLASSES[variant] = cls
+    return cls
+
+
+#: The BSDF class of the variant active when this module was imported (see :func:`bsdf_class` for others).
+TorranceSparrowBSDF = bsdf_class()
+
 _REGISTERED = set()
 
 
@@ -242,5 +270,6 @@ def register():
     variant = mi.variant()
     if variant in _REGISTERED:
         return
-    mi.register_bsdf(PLUGIN_NAME, lambda props: TorranceSparrowBSDF(props))
+    cls = bsdf_class()
+    mi.register_bsdf(PLUGIN_NAME, lambda props: cls(props))
     _REGISTERED.add(variant)
