@@ -1,0 +1,417 @@
+"""The estimation pipeline: multi-band capture(s) of a known scene in, spectral Torrance–Sparrow parameters out.
+
+Defines :class:`EstimateResult`, :func:`estimate`, :func:`load_inputs` and :class:`Progress`.
+
+Stages (each result is kept on :class:`EstimateResult` so that tests can inspect it):
+
+1. **scenes** — :func:`reflectfit.scene.load_scene` for every scene file (initial guesses of γ and n from the
+   object's BSDF in the file);
+2. **geometry** — :func:`.geometry.pixel_geometry`: the object's pixels, normals, view/light directions,
+   distances and shadows by ray casting through the sensor;
+3. **regions** — :mod:`.regions`: object / background / shadowed / saturated / masked, then highlight / matte;
+4. **geometric** — :func:`.geometric.fit_geometric`: γ (and n from several captures) by variable projection,
+   with the band values x_k = α ∫E S c_k and y_k = β ∫E c_k;
+5. **spectra** — E(λ) from y (:func:`.illuminant.estimate_illuminant`), S(λ) and α from x
+   (:func:`.reflectance.estimate_reflectance`);
+6. **refine** — :func:`.refine.refine`: all parameters together by differentiable rendering.
+
+Scale convention (SPEC §3: only α·S·E and β·E are seen)
+-------------------------------------------------------
+E(λ) is scaled to the CIE 1931 luminance ∫E ȳ dλ of the first scene file's point-emitter intensity (so a
+calibrated intensity in the scene file gives absolute α and β; a placeholder gives a placeholder scale); S(λ)
+has the level :func:`.reflectance.estimate_reflectance` gives it (0..1, max ≤ 1 over 400–700 nm); α and β
+carry the rest. With one capture n is held at the scene file's value (``determined: false``).
+"""
+
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+from ..params import ModelParams
+from ..spectra import GRID_NM, Spectrum, luminance
+
+__all__ = ["EstimateResult", "estimate", "load_inputs", "Progress", "STAGES"]
+
+STAGES = ("scenes", "geometry", "regions", "geometric", "spectra", "refine")
+
+
+class Progress:
+    """Progress display on stderr, shown only when stderr is a terminal (or ``force``).
+
+    Call ``progress(stage, fraction, message)``; ``fraction`` in 0..1 within the stage.
+    """
+
+    def __init__(self, stream=None, *, force=False):
+        self.stream = stream or sys.stderr
+        self.enabled = force or (hasattr(self.stream, "isatty") and self.stream.isatty())
+        self._last = 0.0
+
+    def __call__(self, stage, fraction, message=""):
+        if not self.enabled:
+            return
+        now = time.monotonic()
+        if fraction < 1.0 and now - self._last < 0.1:
+            return
+        self._last = now
+        i = STAGES.index(stage) if stage in STAGES else 0
+        width = 20
+        filled = int(round(width * max(0.0, min(1.0, fraction))))
+        line = (f"\rreflectfit estimate [{i + 1}/{len(STAGES)}] {stage:<9} [{'#' * filled}{'.' * (width - filled)}]"
+                f" {message[:40]:<40}")
+        self.stream.write(line)
+        if stage == STAGES[-1] and fraction >= 1.0:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+@dataclass
+class EstimateResult:
+    """Everything the pipeline computed.
+
+    Attributes
+    ----------
+    params : ModelParams
+        The final estimate (with ``stderr``, ``determined`` and diagnostics in ``extra``).
+    classical : ModelParams
+        The estimate before the autodiff refinement.
+    scenes : list of LoadedScene
+        As loaded for estimation (the file's initial guesses on the object).
+    captures : list of arrays of shape (H, W, K)
+    geometry : list of PixelGeometry
+    regions : list of Regions
+    geometric : GeometricFit
+    illuminant, reflectance : IlluminantEstimate or None, ReflectanceEstimate
+    refinement : RefineResult or None
+    timings : dict
+        Wall-clock seconds per stage.
+    warnings : list of str
+        Things the report must say (no highlight, n undetermined, saturation guessed, …).
+    """
+
+    params: ModelParams
+    classical: ModelParams
+    scenes: list
+    scene_paths: list
+    camera: object
+    captures: list
+    geometry: list
+    regions: list
+    geometric: object
+    illuminant: object
+    reflectance: object
+    refinement: object
+    timings: dict = field(default_factory=dict)
+    warnings: list = field(default_factory=list)
+    capture_names: list = field(default_factory=list)
+
+
+def _object_guess(loaded):
+    """(γ, n) initial guesses from the scene file's object BSDF (n a number; spectra → their mean)."""
+    import mitsuba as mi
+
+    p = mi.traverse(loaded.object_bsdf)
+    keys = list(p.keys())
+    gamma = float(np.array(p["gamma"]).ravel()[0]) if "gamma" in keys else 0.1
+    n = 1.5
+    for k in ("n.value", "n.values"):
+        if k in keys:
+            n = float(np.mean(np.array(p[k]).ravel()))
+            break
+    return gamma, n
+
+
+def _reference_luminance(loaded):
+    """CIE luminance ∫E ȳ dλ of the first point emitter's intensity as written in the scene file."""
+    import mitsuba as mi
+
+    for em in loaded.scene.emitters():
+        p = mi.traverse(em)
+        keys = list(p.keys())
+        if "position" not in keys:
+            continue
+        if "intensity.value" in keys:
+            v = float(np.array(p["intensity.value"]).ravel()[0])
+            return luminance(Spectrum(GRID_NM, np.full(GRID_NM.size, v)))
+        if "intensity.values" in keys:
+            vals = np.array(p["intensity.values"], float).ravel()
+            if "intensity.range" in keys:
+                lo, hi = np.array(p["intensity.range"], float).ravel()[:2]
+                wl = np.linspace(lo, hi, vals.size)
+            elif "intensity.wavelengths" in keys:
+                wl = np.array(p["intensity.wavelengths"], float).ravel()
+            else:
+                break
+            return luminance(Spectrum(wl, vals))
+    return luminance(Spectrum(GRID_NM, np.ones(GRID_NM.size)))
+
+
+def _rel_stderr(v, cov):
+    """Relative standard error of ‖v‖ for v with covariance ``cov`` (delta method)."""
+    norm = float(np.linalg.norm(v))
+    if norm <= 0:
+        return math.inf
+    g = v / norm
+    return math.sqrt(max(float(g @ cov @ g), 0.0)) / norm
+
+
+def load_inputs(capture_paths, scene_paths, camera):
+    """Read and check captures against their scenes.
+
+    Returns
+    -------
+    (captures, scenes): list of arrays (H, W, K) in the camera's band order, list of LoadedScene.
+    """
+    from ..scene import load_scene
+    from ..sensors import read_bands
+
+    if len(capture_paths) != len(scene_paths):
+        raise InputError(f"{len(capture_paths)} capture(s) but {len(scene_paths)} scene file(s): give one scene "
+                         "per capture, in the same order")
+    scenes = [load_scene(p, camera) for p in scene_paths]
+    captures = [read_bands(c, camera.band_names, expected_size=(s.width, s.height))
+                for c, s in zip(capture_paths, scenes)]
+    return captures, scenes
+
+
+def estimate(captures, scenes, camera, *, saturation=None, mask=None, progress=None, subsamples=3,
+             refine_iterations=None, refine_spp=None, seed=1, capture_names=None, illuminant_exclude=None):
+    """Estimate the spectral Torrance–Sparrow parameters from one or several captures.
+
+    Parameters
+    ----------
+    captures : list of arrays of shape (H, W, K)
+        Band values (SPEC §2) in ``camera.band_names`` order, one per scene.
+    scenes : list of str or LoadedScene
+        Scene XML files (or already loaded scenes), one per capture, same object and camera.
+    camera : reflectfit.sensors.Camera
+    saturation : float, optional
+        Saturation level (band units): pixels ≥ it in any band are never fitted. ``None``: a clipping plateau
+        is looked for (and reported) — otherwise nothing is treated as saturated.
+    mask : array of shape (H, W), bool, or list of them, optional
+        True where fitting is allowed (the same mask for every capture, or one per capture).
+    progress : callable or bool, optional
+        ``progress(stage, fraction, message)``; ``None`` shows :class:`Progress` on a terminal; ``False`` none.
+    subsamples : int
+        s × s sub-pixel rays per pixel for the geometry (box filter).
+    refine_iterations, refine_spp : int, optional
+        Autodiff refinement iterations (0: skip) and spp (defaults of :mod:`.refine`).
+    seed : int
+        Seed of the refinement's renders.
+    capture_names : list of str, optional
+        Names for messages (file names).
+    illuminant_exclude : iterable of str, optional
+        Passed to :func:`.illuminant.estimate_illuminant` as ``exclude`` (default: its own default).
+
+    Returns
+    -------
+    EstimateResult
+    """
+    from ..scene import LoadedScene, load_scene
+    from . import refine as refine_mod
+    from .geometric import ModelWeights, fit_geometric
+    from .geometry import pixel_geometry
+    from .illuminant import estimate_illuminant
+    from .reflectance import estimate_reflectance
+    from .regions import base_regions, detect_saturation, mark_highlights
+
+    if progress is None:
+        progress = Progress()
+    elif progress is False:
+        progress = None
+
+    def report(stage, frac, msg=""):
+        if progress:
+            progress(stage, frac, msg)
+
+    timings, warnings = {}, []
+    captures = [np.asarray(c, np.float64) for c in captures]
+    if not captures:
+        raise InputError("no capture given")
+    if len(captures) != len(scenes):
+        raise InputError(f"{len(captures)} capture(s) but {len(scenes)} scene(s)")
+    names = list(capture_names) if capture_names else [f"capture {i + 1}" for i in range(len(captures))]
+
+    # 1. scenes ---------------------------------------------------------------------------------------------
+    t0 = time.perf_counter()
+    report("scenes", 0.0, "loading")
+    loaded = [s if isinstance(s, LoadedScene) else load_scene(s, camera) for s in scenes]
+    paths = [s.path for s in loaded]
+    for name, c, s in zip(names, captures, loaded):
+        if c.ndim != 3 or c.shape[-1] != camera.num_bands:
+            raise InputError(f"{name}: expected {camera.num_bands} bands ({', '.join(camera.band_names)}), "
+                             f"got an array of shape {c.shape}")
+        if c.shape[:2] != (s.height, s.width):
+            raise InputError(f"{name}: image is {c.shape[1]}×{c.shape[0]} pixels but the scene's film is "
+                             f"{s.width}×{s.height}")
+        if not np.all(np.isfinite(c)):
+            raise InputError(f"{name}: {int(np.count_nonzero(~np.isfinite(c).all(-1)))} pixel(s) are NaN or "
+                             "infinite")
+    gamma0, n0 = _object_guess(loaded[0])
+    timings["scenes"] = time.perf_counter() - t0
+    report("scenes", 1.0)
+
+    # 2. geometry -------------------------------------------------------------------------------------------
+    t0 = time.perf_counter()
+    geometry = []
+    for i, s in enumerate(loaded):
+        report("geometry", i / len(loaded), f"ray casting {names[i]}")
+        geometry.append(pixel_geometry(s, subsamples=subsamples))
+    timings["geometry"] = time.perf_counter() - t0
+
+    # 3. regions --------------------------------------------------------------------------------------------
+    t0 = time.perf_counter()
+    report("regions", 0.0)
+    masks = mask if isinstance(mask, (list, tuple)) else [mask] * len(captures)
+    if saturation is None:
+        guesses = [detect_saturation(c) for c in captures]
+        guesses = [g for g in guesses if g is not None]
+        if guesses:
+            saturation = min(guesses)
+            warnings.append(f"no --saturation given; a clipping plateau at {saturation:.6g} was found and pixels "
+                            "at or above it are not fitted")
+    regions = [base_regions(g, c, saturation=saturation, mask=m) for g, c, m in zip(geometry, captures, masks)]
+    for name, c, r, g in zip(names, captures, regions, geometry):
+        obj_values = c[r.object]
+        if obj_values.size == 0 or float(np.max(obj_values)) <= 0.0:
+            raise InputError(f"{name}: the capture is black where the object is (all object pixels ≤ 0)")
+        if not r.fitted.any():
+            why = []
+            if r.saturated[r.object].all():
+                why.append("saturated")
+            if r.shadowed.all() or r.shadowed[r.object].all():
+                why.append("in shadow")
+            if r.excluded[r.object].all():
+                why.append("masked out")
+            raise InputError(f"{name}: no object pixel can be fitted (all are {' or '.join(why) or 'excluded'})")
+        sat_obj = int(np.count_nonzero(r.saturated & r.object))
+        if sat_obj:
+            warnings.append(f"{name}: {sat_obj} saturated object pixel(s) are not fitted")
+    timings["regions"] = time.perf_counter() - t0
+
+    # 4. geometric fit --------------------------------------------------------------------------------------
+    t0 = time.perf_counter()
+    rows = [r.rows(g) for r, g in zip(regions, geometry)]
+    weights = [ModelWeights(g, rr) for g, rr in zip(geometry, rows)]
+    values = [c[g.pixels[rr, 0], g.pixels[rr, 1]] for c, g, rr in zip(captures, geometry, rows)]
+    if all(np.all(w.body() <= 0) for w in weights):
+        raise InputError(f"{names[0]}: no fitted pixel is lit by a point light")
+    fit = fit_geometric(weights, values, gamma0=gamma0, n0=n0,
+                        progress=lambda f, m: report("geometric", f, m))
+    warnings.extend(fit.warnings)
+    for r, g, rr, hl in zip(regions, geometry, rows, fit.highlight):
+        mark_highlights(r, g, rr, hl)
+    timings["geometric"] = time.perf_counter() - t0
+    report("geometric", 1.0, f"γ = {fit.gamma_rad:.4g} rad")
+
+    # 5. spectra --------------------------------------------------------------------------------------------
+    t0 = time.perf_counter()
+    report("spectra", 0.0, "illuminant")
+    lum_ref = _reference_luminance(loaded[0])
+    x = np.maximum(fit.x, 0.0)
+    y = np.maximum(fit.y, 0.0)
+    if not np.any(x > 0):
+        raise InputError(f"{names[0]}: the fit finds no body reflection (all x_k ≤ 0); the capture does not "
+                         "look like the scene")
+    ill = None
+    illuminant_determined = bool(fit.determined["beta"] and np.any(y > 0))
+    if illuminant_determined:
+        kw = {} if illuminant_exclude is None else {"exclude": tuple(illuminant_exclude)}
+        ill = estimate_illuminant(y, camera, **kw)
+        E_y = ill.spectrum.on_grid(GRID_NM)
+        s = lum_ref / max(luminance(E_y), 1e-300)
+        E = E_y.scaled(s)
+        beta = 1.0 / s
+    else:
+        # no highlight: the illuminant's colour is not seen; the scene file's intensity is assumed
+        E = _scene_illuminant(loaded[0])
+        beta = float(np.linalg.norm(y) / max(np.linalg.norm(camera.band_values(GRID_NM, E(GRID_NM))), 1e-300))
+        warnings.append("the illuminant's spectrum is not determined (no highlight): the scene file's point-emitter "
+                        "intensity is assumed")
+    report("spectra", 0.5, "reflectance")
+    cov_x = fit.cov_block("x")
+    rel_x = np.sqrt(np.maximum(np.diag(cov_x), 0.0)) / np.maximum(x, 1e-300)
+    refl = estimate_reflectance(x, E, camera, noise=float(np.clip(np.median(rel_x), 1e-3, 0.5)))
+    alpha = float(refl.scale)
+    stderr = {"alpha": alpha * _rel_stderr(fit.x, fit.cov_block("x")),
+              "beta": beta * _rel_stderr(fit.y, fit.cov_block("y")),
+              "gamma": fit.stderr_gamma if fit.determined["gamma"] else math.nan,
+              "n": fit.stderr_n if fit.determined["n"] else math.nan}
+    determined = {"alpha": True, "beta": bool(fit.determined["beta"]), "gamma": bool(fit.determined["gamma"]),
+                  "n": bool(fit.determined["n"])}
+    extra = {"diagnostics": {
+        "convention": "E scaled to the CIE luminance of the scene file's point-emitter intensity; S level from "
+                      "the reflectance estimator (max <= 1 over 400-700 nm); alpha, beta carry the rest",
+        "gamma_assumed_rad": float(gamma0), "n_assumed": float(n0),
+        "illuminant_determined": illuminant_determined,
+        "illuminant_family": ill.family if ill else None,
+        "illuminant_parameters": _jsonable(ill.parameters) if ill else None,
+        "illuminant_band_residual": float(ill.residual) if ill else None,
+        "reflectance_band_residual": float(refl.residual),
+        "band_values_x": [float(v) for v in fit.x], "band_values_y": [float(v) for v in fit.y],
+        "geometric_rms": float(fit.rms), "residual_sigma": float(fit.sigma),
+        "theta_q_span_deg": float(fit.theta_q_span_deg),
+        "saturation": None if saturation is None else float(saturation),
+        "regions": [r.counts() for r in regions],
+        "captures": names, "scenes": paths,
+    }}
+    classical = ModelParams(alpha=alpha, beta=float(beta), gamma=float(fit.gamma_rad), n=float(fit.n),
+                            reflectance=Spectrum(GRID_NM, refl.spectrum(GRID_NM), name="estimated reflectance"),
+                            illuminant=Spectrum(GRID_NM, E(GRID_NM), name="estimated illuminant"),
+                            stderr=stderr, determined=determined, extra=extra)
+    timings["spectra"] = time.perf_counter() - t0
+    report("spectra", 1.0)
+
+    # 6. refinement -----------------------------------------------------------------------------------------
+    t0 = time.perf_counter()
+    iters = refine_mod.DEFAULT_ITERATIONS if refine_iterations is None else int(refine_iterations)
+    spp = refine_mod.DEFAULT_SPP if refine_spp is None else int(refine_spp)
+    report("refine", 0.0, "rendering")
+    ref = refine_mod.refine(loaded, captures, [r.fitted for r in regions], camera, classical,
+                            fit_n=determined["n"], iterations=iters, spp=spp, seed=seed,
+                            progress=lambda f, m: report("refine", f, m))
+    final = ref.params
+    final.extra = dict(classical.extra)
+    final.extra["diagnostics"] = dict(classical.extra["diagnostics"], refinement={
+        "iterations": ref.iterations, "spp": ref.spp, "accepted": bool(ref.accepted),
+        "initial_check_loss": float(ref.initial_check_loss), "final_check_loss": float(ref.final_check_loss)})
+    if not determined["gamma"]:
+        final.gamma = classical.gamma
+    if not determined["n"]:
+        final.n = classical.n
+    # refinement moves α and β by at most a few per cent; scale the classical standard errors with them
+    final.stderr = dict(classical.stderr)
+    for k in ("alpha", "beta"):
+        base = getattr(classical, k)
+        if base > 0 and math.isfinite(final.stderr[k]):
+            final.stderr[k] = final.stderr[k] * getattr(final, k) / base
+    final.determined = dict(determined)
+    timings["refine"] = time.perf_counter() - t0
+    report("refine", 1.0, "done")
+
+    return EstimateResult(params=final, classical=classical, scenes=loaded, scene_paths=paths, camera=camera,
+                          captures=captures, geometry=geometry, regions=regions, geometric=fit, illuminant=ill,
+                          reflectance=refl, refinement=ref, timings=timings, warnings=warnings,
+                          capture_names=names)
+
+
+def _scene_illuminant(loaded):
+    """The first point emitter's intensity as a Spectrum (a constant of the same luminance when not tabulated)."""
+    lum = _reference_luminance(loaded)
+    one = luminance(Spectrum(GRID_NM, np.ones(GRID_NM.size)))
+    return Spectrum(GRID_NM, np.full(GRID_NM.size, lum / one), name="assumed illuminant (scene file)")
+
+
+def _jsonable(obj):
+    if isinstance(obj, dict):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return float(obj)
+    if isinstance(obj, (np.integer, int)):
+        return int(obj)
+    return obj

@@ -1,0 +1,352 @@
+"""Classical estimate of α, β, γ, n (and the band values of α S E and β E) by variable projection.
+
+Defines :class:`ModelWeights` (per-pixel weights of the two terms of eq. (1), evaluated by the ``torrance_sparrow``
+plugin), :class:`GeometricFit` and :func:`fit_geometric`.
+
+Method
+------
+For a pixel p lit by point lights l (all with the same radiant intensity E(λ), SPEC §3), eq. (1) of Tanaka &
+Tominaga averaged over the pixel's box filter and integrated against the band sensitivity c_k gives
+
+    m_pk = A_p · x_k + B_p · y_k,
+    A_p = ⟨Σ_l V_pl cosθi / d²⟩,              x_k = α ∫ E S c_k dλ,
+    B_p = ⟨Σ_l V_pl D(φ;γ) G F(θQ;n) / (cosθr d²)⟩,   y_k = β ∫ E c_k dλ,
+
+with ⟨·⟩ the mean over the pixel's sub-samples (:mod:`.geometry`) and V the light's visibility. A_p and B_p are
+not a second copy of the model: they are the plugin's ``eval`` (``reflectfit.plugins.TorranceSparrowBSDF``) with
+α = β = 1, S = 1, restricted to component 0 (body) or 1 (interface) by the ``BSDFContext``, divided by d². For
+n a number F does not depend on λ and sits in B_p.
+
+For fixed (γ, n) the 2K unknowns (x, y) are a linear least-squares problem with the same two-column matrix
+[A B] for every band; it is projected out (Golub & Pereyra's variable projection) and only γ — and n, when
+several captures with different light or view positions are fitted together — is optimised, by
+``scipy.optimize.least_squares`` on the projected residual after a coarse grid search on γ. Standard errors
+come from the full Jacobian (γ, n, x, y) at the optimum: Cov = σ̂² (JᵀJ)⁻¹, σ̂² = ‖r‖² / (rows − columns).
+
+Determinacy (SPEC §3)
+---------------------
+* n from one capture: the highlight spans a narrow range of θQ over which F hardly changes, so only β·F is
+  seen; n is held at the assumed value (the scene file's, default 1.5) and reported ``determined: false``.
+  With several captures n is fitted, and still reported undetermined (and reset to the assumed value) when the
+  highlight pixels' θQ span is below :data:`MIN_THETA_Q_SPAN_DEG` or its standard error exceeds
+  :data:`MAX_N_STDERR`.
+* γ and β: undetermined when no highlight is visible — the fitted interface signal nowhere exceeds
+  :data:`HIGHLIGHT_SNR` times the residual noise at a minimum of :data:`MIN_HIGHLIGHT_PIXELS` pixels; γ is
+  then the assumed value.
+
+References
+----------
+Tanaka, N. & Tominaga, S., "Estimation of a 3D Spectral Reflection Model for Color Image Rendering", eq. (1).
+Golub, G. & Pereyra, V. (1973), "The differentiation of pseudo-inverses and nonlinear least squares problems
+whose variables separate", SIAM J. Numer. Anal. 10(2), 413–432.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["ModelWeights", "GeometricFit", "fit_geometric", "MIN_THETA_Q_SPAN_DEG", "MAX_N_STDERR",
+           "HIGHLIGHT_SNR", "MIN_HIGHLIGHT_PIXELS", "GAMMA_BOUNDS_RAD", "N_BOUNDS"]
+
+#: θQ span (degrees) of the highlight pixels below which n is reported undetermined.
+MIN_THETA_Q_SPAN_DEG = 10.0
+#: Standard error of n above which it is reported undetermined.
+MAX_N_STDERR = 0.05
+#: A pixel shows the highlight when its fitted interface signal exceeds this many residual standard deviations.
+HIGHLIGHT_SNR = 5.0
+#: Fewest highlight pixels for γ (and β) to count as determined.
+MIN_HIGHLIGHT_PIXELS = 5
+#: Search range of γ (radians) and of n.
+GAMMA_BOUNDS_RAD = (0.005, 1.2)
+N_BOUNDS = (1.05, 3.0)
+
+
+class ModelWeights:
+    """Per-pixel weights A_p (body) and B_p (interface) of eq. (1) for one capture's geometry, from the plugin.
+
+    Parameters
+    ----------
+    geometry : reflectfit.pipeline.geometry.PixelGeometry
+        Ray-cast geometry of the capture's object pixels.
+    rows : array of int, optional
+        Which of the geometry's pixels to evaluate (default: all).
+    """
+
+    def __init__(self, geometry, rows=None):
+        import drjit as dr
+        import mitsuba as mi
+
+        from ..plugins import register
+
+        register()
+        self.geometry = geometry
+        rows = np.arange(geometry.num_pixels) if rows is None else np.asarray(rows, int)
+        self.rows = rows
+        n_pix, S, L = len(rows), geometry.num_subsamples, geometry.num_lights
+        self._shape = (n_pix, S, L)
+        wi = np.broadcast_to(geometry.wi_local[rows][:, :, None, :], (n_pix, S, L, 3)).reshape(-1, 3)
+        wo = geometry.wo_local[rows].reshape(-1, 3)
+        self._vis = geometry.visible[rows].astype(float)
+        self._inv_d2 = 1.0 / np.square(geometry.light_distance[rows])
+        count = wi.shape[0]
+        si = dr.zeros(mi.SurfaceInteraction3f, count)
+        si.wi = mi.Vector3f(wi.T.astype(np.float32))
+        si.wavelengths = dr.full(type(si.wavelengths), 550.0, count)
+        self._si = si
+        self._wo = mi.Vector3f(wo.T.astype(np.float32))
+        self._bsdf = mi.load_dict({"type": "torrance_sparrow", "alpha": 1.0, "beta": 1.0, "gamma": 0.1, "n": 1.5,
+                                   "reflectance": {"type": "uniform", "value": 1.0}})
+        self._params = mi.traverse(self._bsdf)
+        self._body = None
+
+    def _eval(self, component):
+        import drjit as dr
+        import mitsuba as mi
+
+        ctx = mi.BSDFContext()
+        ctx.component = int(component)
+        value = self._bsdf.eval(ctx, self._si, self._wo)
+        f = np.array(value[0], dtype=np.float64).reshape(self._shape)
+        dr.eval()
+        return np.sum(f * self._vis * self._inv_d2, axis=2).mean(axis=1)
+
+    def body(self):
+        """A_p = ⟨Σ_l V cosθi / d²⟩, array of shape (N,) (scene units⁻²)."""
+        if self._body is None:
+            self._body = self._eval(0)
+        return self._body
+
+    def interface(self, gamma_rad, n):
+        """B_p = ⟨Σ_l V D G F / (cosθr d²)⟩ for roughness ``gamma_rad`` (radians) and index ``n``, shape (N,)."""
+        import mitsuba as mi
+
+        self._params["gamma"] = mi.Float(float(gamma_rad))
+        key = "n.value" if "n.value" in self._params.keys() else "n"
+        self._params[key] = mi.Float(float(n))
+        self._params.update()
+        return self._eval(1)
+
+
+@dataclass
+class GeometricFit:
+    """Result of :func:`fit_geometric`.
+
+    Attributes
+    ----------
+    gamma_rad, n : float
+        Fitted (or assumed) roughness (radians) and refractive index.
+    x, y : arrays of shape (K,)
+        Band values x_k = α ∫E S c_k dλ and y_k = β ∫E c_k dλ (capture units × scene units²).
+    cov : array of shape (P, P)
+        Covariance of (γ, [n,] x, y) from σ̂² (JᵀJ)⁻¹.
+    stderr_gamma, stderr_n : float
+        Standard errors (n: NaN when it was not fitted).
+    sigma : float
+        Residual standard deviation σ̂ (capture units).
+    determined : dict
+        ``gamma``, ``n``, ``beta``: whether the data fix them.
+    theta_q_span_deg : float
+        Span of θQ over the highlight pixels (degrees).
+    highlight : list of arrays of bool
+        Per capture, which of its fitted pixels show the highlight.
+    body, interface : lists of arrays
+        Per capture, A_p and B_p at the optimum for the fitted pixels.
+    """
+
+    gamma_rad: float
+    n: float
+    x: np.ndarray
+    y: np.ndarray
+    cov: np.ndarray
+    stderr_gamma: float
+    stderr_n: float
+    sigma: float
+    determined: dict
+    theta_q_span_deg: float
+    highlight: list
+    body: list
+    interface: list
+    rms: float = math.nan
+    fit_n: bool = False
+    warnings: list = field(default_factory=list)
+    history: list = field(default_factory=list)
+
+    def predicted(self, c):
+        """Model band values of capture ``c``'s fitted pixels, array of shape (N_c, K)."""
+        return self.body[c][:, None] * self.x[None, :] + self.interface[c][:, None] * self.y[None, :]
+
+    @property
+    def param_names(self):
+        K = self.x.size
+        return ["gamma"] + (["n"] if self.fit_n else []) + [f"x{k}" for k in range(K)] + [f"y{k}" for k in range(K)]
+
+    def cov_block(self, which):
+        """Covariance block of ``"x"`` or ``"y"``, array of shape (K, K)."""
+        K = self.x.size
+        o = 2 if self.fit_n else 1
+        s = slice(o, o + K) if which == "x" else slice(o + K, o + 2 * K)
+        return self.cov[s, s]
+
+
+def _solve_linear(A, B, Y):
+    """Least squares [A B] [x; y] ≈ Y for all bands; returns (x (K,), y (K,), residual (N, K))."""
+    M = np.stack([A, B], axis=1)
+    coef, *_ = np.linalg.lstsq(M, Y, rcond=None)
+    return coef[0], coef[1], Y - M @ coef
+
+
+def fit_geometric(weights, values, *, gamma0=0.1, n0=1.5, fit_n=None, progress=None):
+    """Fit γ (and n) by variable projection over all pixels and bands of one or several captures.
+
+    Parameters
+    ----------
+    weights : list of ModelWeights
+        One per capture, restricted to the pixels to fit.
+    values : list of arrays of shape (N_c, K)
+        The captures' band values at those pixels (SPEC §2 units).
+    gamma0 : float
+        Assumed γ (radians) when no highlight is visible; also a candidate start.
+    n0 : float
+        Assumed n (used when n is not fitted).
+    fit_n : bool, optional
+        Fit n; default: when there is more than one capture.
+    progress : callable, optional
+        ``progress(fraction, message)``.
+
+    Returns
+    -------
+    GeometricFit
+    """
+    from scipy.optimize import least_squares
+
+    C = len(weights)
+    fit_n = (C > 1) if fit_n is None else bool(fit_n)
+    Y = np.concatenate([np.asarray(v, float) for v in values], axis=0)
+    A = np.concatenate([w.body() for w in weights])
+    K = Y.shape[1]
+    scale = max(float(np.sqrt(np.mean(Y ** 2))), 1e-30)
+    history = []
+
+    def interface(gamma, n):
+        return np.concatenate([w.interface(gamma, n) for w in weights])
+
+    def projected(theta):
+        gamma = math.exp(theta[0])
+        n = theta[1] if fit_n else n0
+        _, _, r = _solve_linear(A, interface(gamma, n), Y)
+        history.append(float(np.mean(r ** 2)))
+        return r.ravel() / scale
+
+    # coarse grid on log γ (the projected residual has local minima when γ is far off)
+    grid = np.exp(np.linspace(math.log(GAMMA_BOUNDS_RAD[0] * 2), math.log(GAMMA_BOUNDS_RAD[1] * 0.8), 28))
+    costs = [float(np.sum(projected(np.array([math.log(g), n0])) ** 2)) for g in grid]
+    j = int(np.argmin(costs))
+    if progress:
+        progress(0.3, "γ grid")
+    lo = [math.log(GAMMA_BOUNDS_RAD[0])] + ([N_BOUNDS[0]] if fit_n else [])
+    hi = [math.log(GAMMA_BOUNDS_RAD[1])] + ([N_BOUNDS[1]] if fit_n else [])
+    starts = [math.log(grid[j])]
+    if fit_n:
+        best = None
+        for ns in (1.3, 1.5, 1.8, 2.2):
+            res = least_squares(projected, [starts[0], ns], bounds=(lo, hi), x_scale=[0.1, 0.1], diff_step=1e-4,
+                                xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=60)
+            if best is None or res.cost < best.cost:
+                best = res
+        res = best
+    else:
+        res = least_squares(projected, starts, bounds=(lo, hi), x_scale=[0.1], diff_step=1e-4,
+                            xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=60)
+    if progress:
+        progress(0.8, "γ, n least squares")
+    gamma = math.exp(res.x[0])
+    n = float(res.x[1]) if fit_n else float(n0)
+    fit = _finish(weights, A, Y, gamma, n, fit_n, gamma0=gamma0, n0=n0)
+    if fit_n and not fit.determined["n"]:
+        # n cannot be told from β·F here: hold it at the assumed value and refit γ alone
+        fit_n = False
+        res = least_squares(projected, [math.log(gamma)], bounds=([lo[0]], [hi[0]]), x_scale=[0.1],
+                            diff_step=1e-4, xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=60)
+        gamma = math.exp(res.x[0])
+        reason = fit.warnings[:]
+        fit = _finish(weights, A, Y, gamma, float(n0), False, gamma0=gamma0, n0=n0)
+        fit.warnings = reason + fit.warnings
+    fit.history = history
+    return fit
+
+
+def _finish(weights, A, Y, gamma, n, fit_n, *, gamma0, n0):
+    """Linear parameters, covariance and determinacy at (γ, n)."""
+    K = Y.shape[1]
+    B = np.concatenate([w.interface(gamma, n) for w in weights])
+    x, y, r = _solve_linear(A, B, Y)
+    N = Y.shape[0]
+    # Jacobian of the model m = A x + B(γ, n) y with respect to (γ, [n], x, y); rows (pixel, band) row-major
+    h = 1e-4
+    dB_dg = (np.concatenate([w.interface(gamma * (1 + h), n) for w in weights])
+             - np.concatenate([w.interface(gamma * (1 - h), n) for w in weights])) / (2 * h * gamma)
+    cols = [(dB_dg[:, None] * y[None, :]).ravel()]
+    if fit_n:
+        dn = 1e-4
+        dB_dn = (np.concatenate([w.interface(gamma, n + dn) for w in weights])
+                 - np.concatenate([w.interface(gamma, n - dn) for w in weights])) / (2 * dn)
+        cols.append((dB_dn[:, None] * y[None, :]).ravel())
+    eye = np.eye(K)
+    for k in range(K):
+        cols.append((A[:, None] * eye[k][None, :]).ravel())
+    for k in range(K):
+        cols.append((B[:, None] * eye[k][None, :]).ravel())
+    J = np.stack(cols, axis=1)
+    dof = max(J.shape[0] - J.shape[1], 1)
+    sigma2 = float(np.sum(r ** 2) / dof)
+    JtJ = J.T @ J
+    cov = sigma2 * np.linalg.pinv(JtJ, rcond=1e-12)
+    se_gamma = float(math.sqrt(max(cov[0, 0], 0.0)))
+    se_n = float(math.sqrt(max(cov[1, 1], 0.0))) if fit_n else math.nan
+    sigma = math.sqrt(sigma2)
+
+    # highlight pixels: fitted interface signal well above the residual noise
+    interface_signal = B * float(np.sum(y))
+    body_signal = A * float(np.sum(x))
+    sig_noise = max(sigma * math.sqrt(K), 1e-12 * max(float(np.max(np.abs(Y))), 1e-30))
+    hl = (interface_signal > HIGHLIGHT_SNR * sig_noise) & (interface_signal > 0.05 * np.maximum(body_signal, 0))
+    offsets = np.cumsum([0] + [w.rows.size for w in weights])
+    highlight = [hl[offsets[c]:offsets[c + 1]] for c in range(len(weights))]
+    warnings = []
+    n_hl = int(hl.sum())
+    gamma_ok = n_hl >= MIN_HIGHLIGHT_PIXELS and float(np.sum(y)) > 0
+    if not gamma_ok:
+        warnings.append(f"no highlight visible ({n_hl} highlight pixel(s)): γ and β are not determined; "
+                        f"γ = {gamma0:g} rad assumed")
+    # θQ span of the highlight pixels (angle between V and H at the light that gives most interface signal)
+    tq = []
+    for c, w in enumerate(weights):
+        if highlight[c].any():
+            g = w.geometry
+            rows = w.rows[highlight[c]]
+            tq_all = g.theta_q()[rows]                       # (n, S, L)
+            vis = g.visible[rows]
+            tq.append(np.where(vis, tq_all, np.nan).reshape(rows.size, -1))
+    span = float(np.degrees(np.nanmax(np.concatenate(tq, axis=0)) - np.nanmin(np.concatenate(tq, axis=0)))) \
+        if tq else 0.0
+    if fit_n:
+        n_ok = gamma_ok and span >= MIN_THETA_Q_SPAN_DEG and se_n <= MAX_N_STDERR and np.isfinite(se_n)
+        if not n_ok:
+            warnings.append(f"n is not determined by these captures (highlight θQ span {span:.1f}°, stderr "
+                            f"{se_n:.3g}): n = {n0:g} assumed")
+    else:
+        n_ok = False
+    if not gamma_ok:
+        gamma_report = float(gamma0)
+        B0 = np.concatenate([w.interface(gamma_report, n) for w in weights])
+        x, y, r = _solve_linear(A, B0, Y)
+        y = np.maximum(y, 0.0)
+        B = B0
+    determined = {"gamma": bool(gamma_ok), "n": bool(n_ok), "beta": bool(gamma_ok)}
+    interface = [B[offsets[c]:offsets[c + 1]] for c in range(len(weights))]
+    body = [A[offsets[c]:offsets[c + 1]] for c in range(len(weights))]
+    return GeometricFit(gamma_rad=float(gamma if gamma_ok else gamma0), n=float(n), x=x, y=y, cov=cov,
+                        stderr_gamma=se_gamma, stderr_n=se_n, sigma=sigma, determined=determined,
+                        theta_q_span_deg=span, highlight=highlight, body=body, interface=interface,
+                        rms=float(np.sqrt(np.mean(r ** 2))), fit_n=fit_n, warnings=warnings)

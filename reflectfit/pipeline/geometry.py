@@ -1,0 +1,225 @@
+"""Per-pixel geometry of the object in a capture, by Mitsuba ray casting through the scene's sensor.
+
+Defines :class:`PixelGeometry` and :func:`pixel_geometry`.
+
+For every pixel of the film, ``s × s`` stratified sub-pixel positions (``s = 1``: the pixel centre) are turned
+into camera rays with ``sensor.sample_ray`` and intersected with the scene. A pixel belongs to the object when
+*every* sub-sample's first hit is the shape whose BSDF has ``id="object"`` (SPEC §3); pixels the object only
+partly covers mix object and background under the box filter and are left out. For each sub-sample and each
+point light the module records the surface point, the shading normal, the unit view and light directions (world
+and local shading frame), the distance to the light and whether the light is visible (a shadow ray).
+
+Because the specfilm's box filter averages radiance over the pixel and eq. (1) is linear in the parameters that
+multiply its two terms, averaging the per-sub-sample weights over the sub-samples reproduces the rendered pixel
+(the pipeline never uses a single "pixel-centre" approximation when ``s > 1``). There is one call path: the pixel
+centre is just ``s = 1``.
+
+Units: positions and distances in scene units, directions unit vectors, angles in radians.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["PixelGeometry", "pixel_geometry", "light_inside_object"]
+
+
+@dataclass
+class PixelGeometry:
+    """Geometry of the object's pixels.
+
+    Attributes
+    ----------
+    width, height : int
+        Film size in pixels.
+    object_mask : array of shape (H, W), bool
+        Pixels whose every sub-sample first hits the object.
+    partial_mask : array of shape (H, W), bool
+        Pixels that the object covers only in part (some sub-samples hit it).
+    pixels : array of shape (N, 2), int
+        (row, column) of each object pixel, row-major order; N = ``object_mask.sum()``.
+    position : array of shape (N, S, 3)
+        Surface point of each of the S sub-samples (scene units).
+    normal : array of shape (N, S, 3)
+        Unit shading normal (world).
+    view_dir : array of shape (N, S, 3)
+        Unit vector from the surface point towards the camera (world), V.
+    light_dir : array of shape (N, S, L, 3)
+        Unit vector from the surface point towards each of the L point lights (world), L.
+    light_distance : array of shape (N, S, L)
+        Distance d to each light (scene units).
+    wi_local : array of shape (N, S, 3)
+        View direction in the local shading frame (z = normal), as Mitsuba's ``si.wi``.
+    wo_local : array of shape (N, S, L, 3)
+        Light direction in the local shading frame.
+    visible : array of shape (N, S, L), bool
+        The light is not occluded (shadow ray) and lies above the surface (cosθi > 0).
+    """
+
+    width: int
+    height: int
+    object_mask: np.ndarray
+    partial_mask: np.ndarray
+    pixels: np.ndarray
+    position: np.ndarray
+    normal: np.ndarray
+    view_dir: np.ndarray
+    light_dir: np.ndarray
+    light_distance: np.ndarray
+    wi_local: np.ndarray
+    wo_local: np.ndarray
+    visible: np.ndarray
+
+    @property
+    def num_pixels(self):
+        return int(self.pixels.shape[0])
+
+    @property
+    def num_subsamples(self):
+        return int(self.position.shape[1])
+
+    @property
+    def num_lights(self):
+        return int(self.light_distance.shape[2])
+
+    def cos_theta_i(self):
+        """cosθi = N·L per sub-sample and light, array of shape (N, S, L)."""
+        return self.wo_local[..., 2]
+
+    def cos_theta_r(self):
+        """cosθr = N·V per sub-sample, array of shape (N, S)."""
+        return self.wi_local[..., 2]
+
+    def theta_q(self):
+        """θQ = angle between V and H = normalize(L + V), radians, array of shape (N, S, L)."""
+        h = self.wi_local[:, :, None, :] + self.wo_local
+        h /= np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-12)
+        return np.arccos(np.clip(np.sum(h * self.wi_local[:, :, None, :], axis=-1), -1.0, 1.0))
+
+    def phi(self):
+        """φ = angle between N and H, radians, array of shape (N, S, L)."""
+        h = self.wi_local[:, :, None, :] + self.wo_local
+        h /= np.maximum(np.linalg.norm(h, axis=-1, keepdims=True), 1e-12)
+        return np.arccos(np.clip(h[..., 2], -1.0, 1.0))
+
+    def lit_fraction(self):
+        """Fraction of sub-sample × light pairs that see a light, array of shape (N,)."""
+        return self.visible.reshape(self.num_pixels, -1).mean(axis=1)
+
+    def to_image(self, values, fill=np.nan):
+        """Scatter per-pixel ``values`` (N, ...) into an image (H, W, ...) filled with ``fill`` elsewhere."""
+        values = np.asarray(values)
+        out = np.full((self.height, self.width) + values.shape[1:], fill, dtype=np.result_type(values, float))
+        out[self.pixels[:, 0], self.pixels[:, 1]] = values
+        return out
+
+
+def _subpixel_offsets(s):
+    """Stratified (centre of each cell of an s × s grid) offsets inside a pixel, array of shape (s*s, 2)."""
+    u = (np.arange(s) + 0.5) / s
+    ox, oy = np.meshgrid(u, u)
+    return np.stack([ox.ravel(), oy.ravel()], axis=1)
+
+
+def light_inside_object(loaded):
+    """Indices of the point lights that lie inside the (closed) object shape.
+
+    A light is inside when rays cast from it along the six axis directions all first hit the object from its
+    back side (the ray direction along the outward normal).
+    """
+    import mitsuba as mi
+
+    obj = loaded.object_shape
+    dirs = np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=np.float32)
+    inside = []
+    for j, p in enumerate(loaded.light_positions):
+        o = np.repeat(np.asarray(p, np.float32)[None, :], 6, axis=0)
+        ray = mi.Ray3f(mi.Point3f(o.T), mi.Vector3f(dirs.T))
+        si = loaded.scene.ray_intersect(ray)
+        hit = np.array(si.is_valid() & (si.shape == mi.ShapePtr(obj)))
+        backside = np.sum(np.array(si.n).T * dirs, axis=1) > 0
+        if np.all(hit & backside):
+            inside.append(j)
+    return inside
+
+
+def pixel_geometry(loaded, *, subsamples=3):
+    """Ray-cast the object's pixels of a loaded scene.
+
+    Parameters
+    ----------
+    loaded : reflectfit.scene.LoadedScene
+        The scene (its sensor, film size, object shape and point lights are used).
+    subsamples : int
+        s: the pixel is sampled on an s × s stratified grid (1: the pixel centre only).
+
+    Returns
+    -------
+    PixelGeometry
+        Raises :class:`~reflectfit.errors.InputError` when the scene has no point light, a light is inside the
+        object, or the object covers no whole pixel.
+    """
+    import drjit as dr
+    import mitsuba as mi
+
+    s = int(subsamples)
+    if s < 1:
+        raise ValueError("subsamples must be >= 1")
+    width, height = int(loaded.width), int(loaded.height)
+    lights = np.asarray(loaded.light_positions, float).reshape(-1, 3)
+    if lights.shape[0] == 0:
+        raise InputError(f"{loaded.path}: the scene has no point light")
+    inside = light_inside_object(loaded)
+    if inside:
+        raise InputError(f"{loaded.path}: point light {inside[0] + 1} at {tuple(lights[inside[0]])} is inside "
+                         "the object")
+    sensor = loaded.scene.sensors()[0]
+    obj = loaded.object_shape
+    offsets = _subpixel_offsets(s)                                   # (S, 2)
+    ys, xs = np.mgrid[0:height, 0:width]
+    px = (xs.ravel()[:, None] + offsets[None, :, 0]) / width         # (P, S)
+    py = (ys.ravel()[:, None] + offsets[None, :, 1]) / height
+    pos = mi.Point2f(px.ravel().astype(np.float32), py.ravel().astype(np.float32))
+    ray, _ = sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))
+    si = loaded.scene.ray_intersect(ray)
+    hit = np.array(si.is_valid() & (si.shape == mi.ShapePtr(obj)), dtype=bool).reshape(-1, s * s)
+    full = hit.all(axis=1)
+    partial = hit.any(axis=1) & ~full
+    object_mask = full.reshape(height, width)
+    if not full.any():
+        raise InputError(f"{loaded.path}: the object (BSDF id=\"object\") covers no whole pixel of the "
+                         f"{width}×{height} film")
+    sel = np.repeat(full, s * s)                                      # sub-sample rows of object pixels
+    idx = mi.UInt32(np.flatnonzero(sel).astype(np.uint32))
+    si = dr.gather(type(si), si, idx)
+    P = np.array(si.p, dtype=np.float64).T                             # (N*S, 3)
+    Nrm = np.array(si.sh_frame.n, dtype=np.float64).T
+    wi_local = np.array(si.wi, dtype=np.float64).T
+    view = -np.array(dr.gather(type(ray.d), ray.d, idx), dtype=np.float64).T
+
+    n_rows = P.shape[0]
+    n_lights = lights.shape[0]
+    to_light = lights[None, :, :] - P[:, None, :]                      # (N*S, L, 3)
+    dist = np.linalg.norm(to_light, axis=-1)
+    ldir = to_light / np.maximum(dist[..., None], 1e-30)
+    wo_local = np.empty_like(ldir)
+    visible = np.empty((n_rows, n_lights), dtype=bool)
+    for j in range(n_lights):
+        d = mi.Vector3f(ldir[:, j, :].T.astype(np.float32))
+        wo_local[:, j, :] = np.array(si.to_local(d), dtype=np.float64).T
+        shadow_ray = si.spawn_ray_to(mi.Point3f(*[float(c) for c in lights[j]]))
+        occluded = np.array(loaded.scene.ray_test(shadow_ray), dtype=bool)
+        visible[:, j] = ~occluded & (wo_local[:, j, 2] > 0.0) & (wi_local[:, 2] > 0.0)
+
+    n_pix = int(full.sum())
+    S = s * s
+    pixels = np.stack([ys.ravel()[full], xs.ravel()[full]], axis=1)
+    return PixelGeometry(
+        width=width, height=height, object_mask=object_mask, partial_mask=partial.reshape(height, width),
+        pixels=pixels,
+        position=P.reshape(n_pix, S, 3), normal=Nrm.reshape(n_pix, S, 3), view_dir=view.reshape(n_pix, S, 3),
+        light_dir=ldir.reshape(n_pix, S, n_lights, 3), light_distance=dist.reshape(n_pix, S, n_lights),
+        wi_local=wi_local.reshape(n_pix, S, 3), wo_local=wo_local.reshape(n_pix, S, n_lights, 3),
+        visible=visible.reshape(n_pix, S, n_lights))
