@@ -1,0 +1,356 @@
+"""Comparing two renders (or a render and a capture) of the same view: band statistics and CIE ΔE00.
+
+Defines
+
+* :func:`read_image` — an EXR (band channels, CIE XYZ or linear sRGB) or an 8-bit sRGB PNG, with its kind.
+* :func:`band_statistics` — per-channel mean, RMSE, relative RMSE and maximum absolute difference.
+* :func:`xyz_of`, :func:`normalisation_scale`, :func:`delta_e00_map` — colour images to CIE XYZ, a common
+  scale, CIELAB and the CIEDE2000 colour difference per pixel.
+* :func:`compare_images` — all of the above for two files; :func:`write_outputs` writes
+  DIR/compare.json, DIR/delta_e.png and DIR/side_by_side.png.
+
+Kinds of image
+--------------
+``"xyz"``
+    EXR whose channels are X, Y, Z (an alpha channel A is ignored): CIE 1931 XYZ, linear, any scale.
+``"rgb"``
+    EXR whose channels are R, G, B (A ignored): linear sRGB (ITU-R BT.709 primaries, D65 white), any scale.
+``"srgb8"``
+    PNG, 8 bits per channel, RGB or RGBA (alpha ignored): sRGB-encoded, display-referred.
+``"bands"``
+    Any other EXR channel set (e.g. a camera's bands): only per-band statistics are computed.
+
+Both images must be of the same kind, size and channel set.
+
+Colour difference
+-----------------
+XYZ are put on the scale of colour-science's ``XYZ_to_Lab`` (Y = 1 for the reference white) with **one factor
+for both images**: for scene-referred EXR (``xyz``, ``rgb``) the 99th percentile of Y over the pixels of the
+brighter image (the larger of the two 99th percentiles) is mapped to Y = 1 (L* = 100); for display-referred PNG
+the display white (255, 255, 255) is Y = 1. Negative XYZ (Monte Carlo noise, out-of-gamut RGB) are clipped
+to 0. CIELAB uses the D65 white (CIE 1931 2°) for every kind, with no chromatic adaptation: the ΔE00 therefore
+measures the difference as seen by an observer adapted to D65 at that white level. ΔE00 is
+``colour.delta_E(Lab_A, Lab_B, method="CIE 2000")`` (CIE 142-2001; Sharma, Wu & Dalal 2005).
+
+Band statistics
+---------------
+Image A is the reference: ``relative_rmse`` = RMSE / mean(A) (``null`` where mean(A) = 0); ``max_abs_diff``
+= max |A − B|.
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from ._files import atomic_path, require_readable
+from .errors import InputError
+
+__all__ = [
+    "Image",
+    "read_image",
+    "band_statistics",
+    "xyz_of",
+    "normalisation_scale",
+    "delta_e00_map",
+    "delta_e_statistics",
+    "compare_images",
+    "write_outputs",
+    "D65_XY",
+]
+
+#: CIE 1931 2° chromaticity of illuminant D65, the white of CIELAB here (and of sRGB).
+D65_XY = np.array([0.3127, 0.3290])
+
+_COLOUR_SETS = {"xyz": ("X", "Y", "Z"), "rgb": ("R", "G", "B")}
+
+
+class Image:
+    """An image read by :func:`read_image`.
+
+    Attributes
+    ----------
+    path : str
+    kind : {"xyz", "rgb", "srgb8", "bands"}
+    channels : list of str
+        Channel names, in the order of the last axis of ``data`` (X, Y, Z / R, G, B for colour images; sorted
+        names for band images).
+    data : ndarray of shape (H, W, K), float64
+        Linear values for EXR; for ``srgb8`` the encoded values scaled to 0..1.
+    """
+
+    def __init__(self, path, kind, channels, data):
+        self.path, self.kind, self.channels, self.data = str(path), kind, list(channels), data
+
+    @property
+    def size(self):
+        """(width, height) in pixels."""
+        return int(self.data.shape[1]), int(self.data.shape[0])
+
+
+def read_image(path):
+    """Read an EXR or 8-bit PNG for comparison (see the module docstring for the kinds).
+
+    Raises
+    ------
+    InputError
+        One line naming the file: unreadable, unsupported format, non-RGB PNG, NaN/inf pixels.
+    """
+    require_readable(path, "image")
+    suffix = Path(path).suffix.lower()
+    if suffix == ".exr":
+        from .sensors.exr import read_exr
+
+        channels = read_exr(path)
+        names = set(channels) - {"A"}
+        kind = next((k for k, s in _COLOUR_SETS.items() if names == set(s)), "bands")
+        order = list(_COLOUR_SETS[kind]) if kind != "bands" else sorted(channels)
+        shapes = {channels[c].shape for c in order}
+        if len(shapes) != 1 or len(next(iter(shapes))) != 2:
+            raise InputError(f"{path}: channels of different sizes")
+        data = np.stack([channels[c] for c in order], axis=-1).astype(np.float64)
+        if not np.all(np.isfinite(data)):
+            bad = int(np.count_nonzero(~np.isfinite(data).all(axis=-1)))
+            raise InputError(f"{path}: {bad} pixel(s) are NaN or infinite")
+        return Image(path, kind, order, data)
+    if suffix == ".png":
+        from PIL import Image as PILImage
+
+        try:
+            with PILImage.open(path) as im:
+                mode = im.mode
+                if mode not in ("RGB", "RGBA"):
+                    raise InputError(f"{path}: PNG must be 8-bit sRGB RGB or RGBA (this one is mode {mode})")
+                data = np.asarray(im.convert("RGB"), dtype=np.float64) / 255.0
+        except InputError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - PIL raises many types for broken files
+            raise InputError(f"{path}: not a readable PNG ({exc})") from None
+        return Image(path, "srgb8", ["R", "G", "B"], data)
+    raise InputError(f"{path}: unsupported image format '{suffix or '(none)'}' (use .exr or .png)")
+
+
+def _check_compatible(a, b):
+    if a.size != b.size:
+        raise InputError(f"{b.path}: image is {b.size[0]}×{b.size[1]} pixels but {a.path} is "
+                         f"{a.size[0]}×{a.size[1]}")
+    if a.kind != b.kind or a.channels != b.channels:
+        def desc(im):
+            return f"{im.kind} ({','.join(im.channels)})"
+
+        raise InputError(f"{b.path}: channels {desc(b)} differ from those of {a.path}: {desc(a)}")
+
+
+def band_statistics(a, b, channels):
+    """Per-channel statistics of two arrays of shape (H, W, K), A the reference.
+
+    Returns
+    -------
+    dict
+        name → {"mean_a", "mean_b", "rmse", "relative_rmse" (RMSE / mean(A), None if mean(A) = 0),
+        "max_abs_diff"}, in the images' units.
+    """
+    out = {}
+    for k, name in enumerate(channels):
+        x, y = a[..., k], b[..., k]
+        d = y - x
+        rmse = float(np.sqrt(np.mean(d * d)))
+        mean_a = float(np.mean(x))
+        out[name] = {"mean_a": mean_a, "mean_b": float(np.mean(y)), "rmse": rmse,
+                     "relative_rmse": (rmse / mean_a) if mean_a != 0 else None,
+                     "max_abs_diff": float(np.max(np.abs(d)))}
+    return out
+
+
+def xyz_of(image):
+    """CIE XYZ of a colour :class:`Image`, array of shape (H, W, 3), on the image's own scale.
+
+    ``rgb`` is linear sRGB → XYZ (colour-science's sRGB colourspace, no decoding); ``srgb8`` is decoded with
+    the sRGB transfer function first (white → Y = 1)."""
+    import colour
+
+    if image.kind == "xyz":
+        return image.data.copy()
+    if image.kind in ("rgb", "srgb8"):
+        cs = colour.RGB_COLOURSPACES["sRGB"]
+        return colour.RGB_to_XYZ(image.data, cs, apply_cctf_decoding=(image.kind == "srgb8"))
+    raise ValueError(f"{image.path}: not a colour image")
+
+
+def normalisation_scale(xyz_a, xyz_b, kind):
+    """The common factor that puts both images' XYZ on the scale Y(white) = 1 (see the module docstring).
+
+    Parameters
+    ----------
+    xyz_a, xyz_b : ndarray of shape (H, W, 3)
+    kind : {"xyz", "rgb", "srgb8"}
+
+    Returns
+    -------
+    float
+        1 for ``srgb8``; otherwise 1 / max(P99(Y_A), P99(Y_B)).
+
+    Raises
+    ------
+    InputError
+        When both images are black (no scale can be derived).
+    """
+    if kind == "srgb8":
+        return 1.0
+    p99 = max(float(np.percentile(xyz_a[..., 1], 99)), float(np.percentile(xyz_b[..., 1], 99)))
+    if not p99 > 0:
+        raise InputError("both images are black at their 99th percentile of Y: no white level for CIELAB")
+    return 1.0 / p99
+
+
+def delta_e00_map(xyz_a, xyz_b, *, white_xy=D65_XY):
+    """CIEDE2000 between two XYZ images already on the scale Y(white) = 1.
+
+    Parameters
+    ----------
+    xyz_a, xyz_b : ndarray of shape (..., 3)
+        CIE XYZ, Y = 1 for the reference white; negative values are clipped to 0.
+    white_xy : array_like of shape (2,)
+        Chromaticity of the CIELAB reference white (default D65).
+
+    Returns
+    -------
+    ndarray of shape (...)
+        ΔE00 per pixel (dimensionless; 1 ≈ a just-noticeable difference).
+    """
+    import colour
+
+    lab_a = colour.XYZ_to_Lab(np.clip(xyz_a, 0.0, None), illuminant=white_xy)
+    lab_b = colour.XYZ_to_Lab(np.clip(xyz_b, 0.0, None), illuminant=white_xy)
+    return colour.delta_E(lab_a, lab_b, method="CIE 2000")
+
+
+def delta_e_statistics(de):
+    """Mean, median, 95th percentile and maximum of a ΔE00 map."""
+    return {"mean": float(np.mean(de)), "median": float(np.median(de)),
+            "p95": float(np.percentile(de, 95)), "max": float(np.max(de))}
+
+
+def compare_images(path_a, path_b):
+    """Compare two images of the same view.
+
+    Returns
+    -------
+    result : dict
+        The content of compare.json: ``a``, ``b``, ``kind``, ``width``, ``height``, ``bands`` (per-channel
+        statistics) and, for colour images, ``delta_e00`` (statistics plus ``white``, ``normalisation`` and
+        ``scale``).
+    arrays : dict
+        ``a``, ``b`` (H, W, K) data; for colour images also ``xyz_a``, ``xyz_b`` (normalised) and ``delta_e``.
+
+    Raises
+    ------
+    InputError
+        Unreadable files, different sizes, different kinds or channel sets.
+    """
+    a, b = read_image(path_a), read_image(path_b)
+    _check_compatible(a, b)
+    result = {"a": a.path, "b": b.path, "kind": a.kind, "width": a.size[0], "height": a.size[1],
+              "bands": band_statistics(a.data, b.data, a.channels)}
+    arrays = {"a": a.data, "b": b.data, "channels": a.channels, "kind": a.kind}
+    if a.kind != "bands":
+        xa, xb = xyz_of(a), xyz_of(b)
+        k = normalisation_scale(xa, xb, a.kind)
+        xa, xb = xa * k, xb * k
+        de = delta_e00_map(xa, xb)
+        stats = delta_e_statistics(de)
+        stats.update({"white": "D65 (CIE 1931 2°), x=0.3127 y=0.3290, no chromatic adaptation",
+                      "normalisation": ("sRGB display white (255,255,255) -> Y = 100" if a.kind == "srgb8" else
+                                        "99th percentile of Y of the brighter image -> Y = 100, "
+                                        "same factor for both images"),
+                      "scale": k})
+        result["delta_e00"] = stats
+        arrays.update(xyz_a=xa, xyz_b=xb, delta_e=de)
+    return result, arrays
+
+
+def _display_srgb(xyz):
+    """Normalised XYZ → sRGB-encoded 0..1 for display (clipped)."""
+    import colour
+
+    rgb = colour.XYZ_to_RGB(np.clip(xyz, 0, None), colour.RGB_COLOURSPACES["sRGB"], apply_cctf_encoding=True)
+    return np.clip(rgb, 0.0, 1.0)
+
+
+def write_outputs(out_dir, result, arrays):
+    """Write DIR/compare.json, DIR/side_by_side.png and, for colour images, DIR/delta_e.png (atomically).
+
+    The side-by-side figure shows A | B | difference: for colour images both in sRGB at the common
+    normalisation and the ΔE00 map; for band images each band (all bands if at most 6, else their mean)
+    on a common grey scale, and B − A on a symmetric diverging scale.
+    Colour scales of ΔE00 maps run from 0 to max(99th percentile, 1).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    written = []
+    with atomic_path(out_dir / "compare.json") as tmp, open(tmp, "w") as fh:
+        json.dump(result, fh, indent=2)
+        fh.write("\n")
+    written.append(out_dir / "compare.json")
+
+    def save(fig, name):
+        with atomic_path(out_dir / name) as tmp:
+            fig.savefig(tmp, dpi=110, format="png")
+        plt.close(fig)
+        written.append(out_dir / name)
+
+    h, w = arrays["a"].shape[:2]
+    panel = 3.6 * min(1.6, max(0.6, w / max(h, 1)))
+    if "delta_e" in arrays:
+        de = arrays["delta_e"]
+        vmax = max(float(np.percentile(de, 99)), 1.0)
+        fig, ax = plt.subplots(figsize=(panel + 1.2, 3.6))
+        im = ax.imshow(de, cmap="magma", vmin=0.0, vmax=vmax)
+        fig.colorbar(im, ax=ax, label="ΔE00")
+        s = result["delta_e00"]
+        ax.set_title(f"ΔE00: mean {s['mean']:.3g}, median {s['median']:.3g}, p95 {s['p95']:.3g}, "
+                     f"max {s['max']:.3g}", fontsize=8)
+        ax.axis("off")
+        fig.tight_layout()
+        save(fig, "delta_e.png")
+
+        fig, axes = plt.subplots(1, 3, figsize=(3 * panel + 1.2, 3.6))
+        axes[0].imshow(_display_srgb(arrays["xyz_a"]))
+        axes[0].set_title(f"A: {Path(result['a']).name}", fontsize=8)
+        axes[1].imshow(_display_srgb(arrays["xyz_b"]))
+        axes[1].set_title(f"B: {Path(result['b']).name}", fontsize=8)
+        im = axes[2].imshow(de, cmap="magma", vmin=0.0, vmax=vmax)
+        axes[2].set_title("ΔE00", fontsize=8)
+        fig.colorbar(im, ax=axes[2], fraction=0.046)
+        for ax in axes:
+            ax.axis("off")
+        fig.tight_layout()
+        save(fig, "side_by_side.png")
+    else:
+        a, b, names = arrays["a"], arrays["b"], list(arrays["channels"])
+        if len(names) > 6:
+            a, b, names = a.mean(axis=-1, keepdims=True), b.mean(axis=-1, keepdims=True), [
+                f"mean of {len(names)} bands"]
+        fig, axes = plt.subplots(len(names), 3, figsize=(3 * panel + 1.5, 3.0 * len(names)), squeeze=False)
+        for k, name in enumerate(names):
+            x, y = a[..., k], b[..., k]
+            lo, hi = float(min(x.min(), y.min())), float(max(x.max(), y.max()))
+            d = y - x
+            lim = max(float(np.max(np.abs(d))), 1e-30)
+            axes[k, 0].imshow(x, cmap="gray", vmin=lo, vmax=hi)
+            axes[k, 0].set_title(f"A {name}", fontsize=8)
+            im = axes[k, 1].imshow(y, cmap="gray", vmin=lo, vmax=hi)
+            axes[k, 1].set_title(f"B {name}", fontsize=8)
+            fig.colorbar(im, ax=axes[k, 1], fraction=0.046)
+            im = axes[k, 2].imshow(d, cmap="RdBu_r", vmin=-lim, vmax=lim)
+            axes[k, 2].set_title(f"B − A {name}", fontsize=8)
+            fig.colorbar(im, ax=axes[k, 2], fraction=0.046)
+            for ax in axes[k]:
+                ax.axis("off")
+        fig.tight_layout()
+        save(fig, "side_by_side.png")
+    return written
