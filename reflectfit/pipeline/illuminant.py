@@ -13,9 +13,13 @@ physically parameterised families and measured spectra the member that best expl
     ``colour.sd_CIE_illuminant_D_series``; CIE 015:2018 §4.1).
 ``led``
     Phosphor-converted white LEDs, a parametric model written for this project: a blue InGaN emission
-    (Gaussian of centre 435–475 nm, width σ 6–20 nm) plus a broad phosphor emission (a Gaussian with different
-    widths below and above its peak, peak 520–640 nm), 6 parameters; the fit is regularised towards typical
-    values so that six band values can fix it.
+    (a sech² line of centre 430–480 nm) plus a broad phosphor band (a Gaussian with different widths below
+    and above its peak at 500–650 nm), 6 parameters; the fit is regularised towards physically typical values
+    (not fitted to any test spectrum) so that six band values can fix it.
+``mixture``
+    Non-negative mixtures of two of the eight best-fitting measured spectra (one extra parameter): lamps
+    such as tri-phosphor fluorescents are blends of a few emitters, and a blend of two measured lamps is a
+    far better prior for an unseen line spectrum than any single one.
 ``measured``
     Tabulated spectra of colour-science 0.4.7: ``colour.SDS_ILLUMINANTS`` (CIE illuminants, CIE 015:2018
     tables: A, B, C, D series, E, FL1–FL12, FL3.1–FL3.15, HP1–HP5, LED-B1…V2, ISO 7589 ones) and
@@ -31,8 +35,10 @@ Hold-out
     measured spectrum (for real captures).
 
 Selection
-    Each candidate is scaled by least squares; its score is the relative residual
-    ``‖s − t·A e‖ / ‖s‖`` plus :data:`COMPLEXITY_PENALTY` per free shape parameter.  The winner is then
+    Each candidate is scaled by least squares; its score is a Bayesian information criterion
+    ``K r² / σ² + p ln K`` with ``r = ‖s − t·A e‖ / ‖s‖`` the relative residual, ``p`` the number of free
+    shape parameters and ``σ² = noise² + MODEL_ERROR²`` (:data:`MODEL_ERROR`: how well even the right family
+    can explain band values), so noisier data prefer simpler candidates.  The winner is then
     refined by a low-order smooth multiplicative correction ``E = E0 · (1 + Σ_j a_j P_j(x))`` (Legendre
     polynomials ``P_j`` of the wavelength mapped to −1..1, ridge-regularised) which corrects its colour
     without adding spectral detail the bands cannot see.
@@ -67,7 +73,7 @@ __all__ = [
     "white_point_delta_e00",
     "HELD_OUT_TEST_SPECTRA",
     "NEAR_DUPLICATE_DEG",
-    "COMPLEXITY_PENALTY",
+    "MODEL_ERROR",
 ]
 
 #: Spectra used as test illuminants; excluded (with near-duplicates) from the measured candidates by default.
@@ -81,8 +87,14 @@ HELD_OUT_TEST_SPECTRA = (
 #: A measured candidate within this spectral angle (degrees, 400–700 nm) of an excluded spectrum is excluded too.
 NEAR_DUPLICATE_DEG = 1.5
 
-#: Score added per free shape parameter of a candidate (units of relative residual).
-COMPLEXITY_PENALTY = 0.004
+#: Relative band residual expected of the right family without noise (sets the complexity preference).
+MODEL_ERROR = 0.02
+
+#: Weight of ``ln(number of members)`` in the score of a discrete choice (a measured spectrum, a pair).
+CHOICE_WEIGHT = 1.0
+
+#: Number of best single measured spectra whose pairwise mixtures are tried.
+_MIXTURE_POOL = 8
 
 #: Ridge weight of the smooth correction's non-constant Legendre coefficients.
 _RIDGE = 0.05
@@ -100,14 +112,15 @@ class IlluminantEstimate:
         E(λ) on :data:`reflectfit.spectra.GRID_NM` (nm), scaled so that ``∫ E c_k dλ`` matches the band values
         in least squares (same units as the band values).
     family : str
-        ``"planck"``, ``"daylight"``, ``"led"`` or ``"measured"``.
+        ``"planck"``, ``"daylight"``, ``"led"``, ``"measured"`` or ``"mixture"``.
     parameters : dict
-        Family parameters (``cct_K``; LED centres/widths in nm; ``name`` of a measured spectrum) and the
+        Family parameters (``cct_K``; LED centres/widths in nm; ``name`` of a measured spectrum; ``names`` and
+        ``weights`` of a mixture) and the
         smooth-correction coefficients ``correction``.
     residual : float
         Relative band residual ``‖s − ∫E c‖ / ‖s‖`` of the returned spectrum (dimensionless).
     candidates : list of (str, float)
-        Every candidate tried with its score (relative residual + complexity penalty), best first.
+        Every candidate tried with its score (BIC, see the module docstring; lower is better), best first.
     """
 
     spectrum: Spectrum
@@ -188,23 +201,26 @@ def _daylight(cct_K):
     return (1 - f) * table[i] + f * table[i + 1]
 
 
-#: LED model parameters: name, typical value, prior sd, lower, upper (nm or dimensionless).
+#: LED model parameters: name, prior mean, prior sd, lower, upper (nm, or relative amplitude).  The prior is
+#: physical, not fitted to any test spectrum: InGaN blue emission peaking at 440–460 nm with a FWHM of about
+#: 20–25 nm (sech² width ≈ FWHM / 1.763); a broad phosphor band (Ce:YAG-like and warmer blends) peaking at
+#: 550–610 nm, wider on its long-wavelength side.
 _LED_PARAMS = (
-    ("blue_peak_nm", 452.0, 8.0, 435.0, 475.0),
-    ("blue_sigma_nm", 10.5, 3.0, 6.0, 20.0),
-    ("blue_ratio", 1.0, 1.5, 0.05, 6.0),
-    ("phosphor_peak_nm", 575.0, 30.0, 520.0, 640.0),
-    ("phosphor_sigma_short_nm", 50.0, 20.0, 20.0, 110.0),
-    ("phosphor_sigma_long_nm", 62.0, 15.0, 30.0, 110.0),
+    ("blue_peak_nm", 450.0, 8.0, 430.0, 480.0),
+    ("blue_width_nm", 13.0, 3.0, 5.0, 25.0),
+    ("blue_ratio", 1.0, 1.5, 0.02, 20.0),
+    ("phosphor_peak_nm", 570.0, 30.0, 500.0, 650.0),
+    ("phosphor_sigma_short_nm", 50.0, 20.0, 15.0, 120.0),
+    ("phosphor_sigma_long_nm", 65.0, 15.0, 20.0, 150.0),
 )
 
 
 def _led(p):
-    lb, sb, r, lp, sl, sr = p
+    """Phosphor-converted white LED on GRID_NM: a sech² blue line plus an asymmetric Gaussian phosphor band."""
+    lb, wb, r, lp, sl, sr = p
     x = GRID_NM
-    blue = np.exp(-0.5 * ((x - lb) / sb) ** 2)
     s = np.where(x < lp, sl, sr)
-    return r * blue + np.exp(-0.5 * ((x - lp) / s) ** 2)
+    return r / np.cosh((x - lb) / wb) ** 2 + np.exp(-0.5 * ((x - lp) / s) ** 2)
 
 
 def _fit_one_parameter(shape_fn, A, s, lo_K, hi_K):
@@ -230,7 +246,7 @@ def _fit_led(A, s):
     lo = np.array([p[3] for p in _LED_PARAMS])
     hi = np.array([p[4] for p in _LED_PARAMS])
     sn = s / np.linalg.norm(s)
-    prior_weight = 0.05
+    prior_weight = 0.01
 
     def resid(p):
         e = _led(p)
@@ -239,10 +255,10 @@ def _fit_led(A, s):
         return np.concatenate([sn - t * q, prior_weight * (p - mu) / sd])
 
     best = None
-    for lp in (545.0, 575.0, 605.0):
-        for r in (0.4, 1.5):
+    for ratio in (0.3, 1.0, 3.0):
+        for peak in (550.0, 590.0):
             x0 = mu.copy()
-            x0[3], x0[2] = lp, r
+            x0[2], x0[3] = ratio, peak
             sol = least_squares(resid, x0, bounds=(lo, hi), x_scale=sd)
             if best is None or sol.cost < best.cost:
                 best = sol
@@ -394,8 +410,8 @@ def _smooth_correction(A, e0, s, degree):
 # --------------------------------------------------------------------------------------------------------------
 # estimator
 
-def estimate_illuminant(band_values, camera, *, exclude=HELD_OUT_TEST_SPECTRA, families=("planck", "daylight",
-                        "led", "measured"), correction_degree=3):
+def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TEST_SPECTRA,
+                        families=("planck", "daylight", "led", "measured"), correction_degree=3):
     """Estimate an illuminant's spectral power distribution from its band values.
 
     Parameters
@@ -405,11 +421,15 @@ def estimate_illuminant(band_values, camera, *, exclude=HELD_OUT_TEST_SPECTRA, f
         a highlight. Non-negative, finite, not all zero.
     camera : reflectfit.sensors.camera.Camera
         The K-band camera that measured them.
+    noise : float, optional
+        Relative standard deviation of the band values (e.g. 0.02 for 2 %); default 0.  Larger noise makes
+        the selection prefer candidates with fewer parameters.
     exclude : iterable of str, optional
         Measured spectra (and their near-duplicates) not to use as candidates; default
         :data:`HELD_OUT_TEST_SPECTRA`. ``()`` uses all of colour-science's spectra.
     families : iterable of str, optional
-        Which of ``planck``, ``daylight``, ``led``, ``measured`` to try.
+        Which of ``planck``, ``daylight``, ``led``, ``measured`` to try (``measured`` includes the two-spectrum
+        mixtures).
     correction_degree : int, optional
         Degree of the smooth multiplicative correction applied to the winner (0: none).
 
@@ -423,6 +443,10 @@ def estimate_illuminant(band_values, camera, *, exclude=HELD_OUT_TEST_SPECTRA, f
         Band values of the wrong length, NaN/inf, negative or all zero; unknown names in ``exclude``.
     """
     s = _check_band_values(band_values, camera, "illuminant band values")
+    noise = 0.0 if noise is None else float(noise)
+    if not np.isfinite(noise) or noise < 0:
+        raise InputError("noise: must be a finite relative standard deviation ≥ 0")
+    sigma2 = noise ** 2 + MODEL_ERROR ** 2
     A = band_matrix(camera)
     families = tuple(families)
     unknown = set(families) - {"planck", "daylight", "led", "measured"}
@@ -431,9 +455,30 @@ def estimate_illuminant(band_values, camera, *, exclude=HELD_OUT_TEST_SPECTRA, f
 
     tried = []   # (score, residual, family, params, shape)
 
-    def add(family, params, e, n_params, label):
+    def add(family, params, e, n_params, label, n_choices=1):
         _, r = _fit_scale(A, e, s)
-        tried.append((r + COMPLEXITY_PENALTY * n_params, r, family, params, e, label))
+        K = s.size
+        score = K * r ** 2 / sigma2 + n_params * np.log(K) + CHOICE_WEIGHT * np.log(n_choices)
+        tried.append((score, r, family, params, e, label))
+
+    def add_mixtures(measured):
+        """Non-negative mixtures of two of the best-fitting measured spectra (one extra parameter)."""
+        from scipy.optimize import nnls
+
+        singles = sorted((row for row in tried if row[2] == "measured"), key=lambda row: row[1])
+        top = [row[3]["name"] for row in singles[:_MIXTURE_POOL]]
+        n_pairs = max(len(top) * (len(top) - 1) // 2, 1)
+        for i, n1 in enumerate(top):
+            for n2 in top[i + 1:]:
+                M = np.array([measured[n1], measured[n2]]).T
+                x, _ = nnls(A @ M, s)
+                if np.count_nonzero(x) < 2:
+                    continue
+                e = M @ x
+                e = e / e.max()
+                w1 = float(x[0] / x.sum())
+                add("mixture", {"names": [n1, n2], "weights": [w1, 1.0 - w1]}, e, 1, f"mixture {n1} + {n2}",
+                    n_choices=n_pairs)
 
     if "planck" in families:
         T = _fit_one_parameter(_planck, A, s, 1500.0, 25000.0)
@@ -447,8 +492,10 @@ def estimate_illuminant(band_values, camera, *, exclude=HELD_OUT_TEST_SPECTRA, f
         e = _led(p)
         add("led", {name: float(v) for (name, *_), v in zip(_LED_PARAMS, p)}, e / e.max(), len(p), "led")
     if "measured" in families:
-        for name, e in measured_candidates(tuple(exclude)).items():
-            add("measured", {"name": name}, e, 0, f"measured {name}")
+        measured = measured_candidates(tuple(exclude))
+        for name, e in measured.items():
+            add("measured", {"name": name}, e, 0, f"measured {name}", n_choices=len(measured))
+        add_mixtures(measured)
 
     tried.sort(key=lambda row: row[0])
     _, _, family, params, e0, _ = tried[0]
