@@ -1,0 +1,263 @@
+"""Outputs of ``reflectfit estimate`` (SPEC §4): parameters, re-rendered capture, residuals, plots and a report.
+
+Defines :func:`write_outputs`, :func:`rerender`, :func:`fit_quality` and :data:`OUTPUT_FILES`.
+
+DIR/params.json
+    SPEC §3 (via :func:`reflectfit.params.write_params`) with ``stderr``, ``determined`` and ``diagnostics``.
+DIR/fitted.exr (DIR/fitted_2.exr, … for further captures)
+    The capture's view re-rendered from the estimate (bands, :data:`FITTED_SPP` samples per pixel).
+DIR/residual.exr, DIR/residual.png
+    capture − fitted per band; the PNG shows the per-pixel RMS over bands relative to the capture's RMS over
+    the fitted pixels (grey: not fitted; magenta: saturated).
+DIR/spectra.png, DIR/convergence.png, DIR/regions.png
+    Estimated S(λ) and E(λ); the loss against iteration (refinement, or the geometric fit's projected residual);
+    the pixel regions.
+DIR/report.md
+    Tables of the parameters, fit quality, regions, timings and warnings.
+
+Every file is first written into a hidden staging folder inside DIR and moved into place only when all of
+them are complete, so a failure leaves DIR as it was.
+"""
+
+import math
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .._files import ensure_out_dir
+from ..params import write_params
+from ..spectra import GRID_NM, Spectrum
+
+__all__ = ["write_outputs", "rerender", "fit_quality", "FITTED_SPP"]
+
+#: Samples per pixel of the re-rendered capture.
+FITTED_SPP = 512
+
+
+def _suffix(c):
+    return "" if c == 0 else f"_{c + 1}"
+
+
+def rerender(result, c=0, *, spp=FITTED_SPP, seed=12345):
+    """Capture ``c``'s view rendered with ``result.params``, array of shape (H, W, K) in the camera's band order."""
+    from ..scene import render_bands
+    from .refine import reload_with_params
+
+    loaded = reload_with_params(result.scenes[c], result.params)
+    return render_bands(loaded, spp=spp, seed=seed)
+
+
+def fit_quality(capture, fitted, mask):
+    """Relative RMSE ‖fitted − capture‖ / ‖capture‖ over the ``mask`` pixels and all bands (dimensionless)."""
+    m = np.asarray(mask, bool)
+    if not m.any():
+        return math.nan
+    d = np.asarray(fitted, float)[m] - np.asarray(capture, float)[m]
+    return float(np.sqrt(np.mean(d ** 2)) / max(np.sqrt(np.mean(np.asarray(capture, float)[m] ** 2)), 1e-300))
+
+
+def _figure(w=6.4, h=4.0):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(w, h), dpi=100)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _plot_spectra(path, result):
+    fig = _figure(8.0, 3.6)
+    ax1, ax2 = fig.subplots(1, 2)
+    for p, style, label in ((result.classical, "--", "classical"), (result.params, "-", "final")):
+        ax1.plot(GRID_NM, p.reflectance(GRID_NM), style, label=label)
+        ax2.plot(GRID_NM, p.illuminant(GRID_NM), style, label=label)
+    ax1.set(xlabel="wavelength (nm)", ylabel="S(λ)", title="body reflectance", ylim=(0, 1.05))
+    ax2.set(xlabel="wavelength (nm)", ylabel="E(λ) (scene units)", title="illuminant (radiant intensity)")
+    ax1.legend()
+    ax2.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def _plot_convergence(path, result):
+    fig = _figure()
+    ax = fig.subplots()
+    ref = result.refinement
+    if ref is not None and ref.loss_history:
+        ax.plot(np.arange(1, len(ref.loss_history) + 1), ref.loss_history, label=f"refinement ({ref.spp} spp)")
+        ax.axhline(ref.initial_check_loss, color="k", ls="--", lw=0.8, label="check: classical")
+        ax.axhline(ref.final_check_loss, color="r", ls=":", lw=0.8,
+                   label="check: refined" + (" (kept)" if ref.accepted else " (rejected)"))
+        ax.set(xlabel="iteration", ylabel="normalised squared error", title="autodiff refinement")
+    else:
+        h = np.asarray(result.geometric.history, float)
+        ax.plot(np.arange(1, h.size + 1), h, label="geometric fit (projected residual)")
+        ax.set(xlabel="evaluation", ylabel="mean squared residual", title="geometric fit")
+    ax.set_yscale("log")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def _plot_residual(path, capture, fitted, regions):
+    fig = _figure(6.4, 5.0)
+    ax = fig.subplots()
+    m = regions.fitted
+    scale = max(float(np.sqrt(np.mean(capture[m] ** 2))) if m.any() else 1.0, 1e-300)
+    rel = np.sqrt(np.mean((fitted - capture) ** 2, axis=-1)) / scale
+    rgb = np.full(rel.shape + (3,), 0.5)
+    from matplotlib import colormaps
+
+    vmax = max(float(np.percentile(rel[m], 99)) if m.any() else 1.0, 1e-6)
+    rgb[m] = colormaps["viridis"](np.clip(rel[m] / vmax, 0, 1))[:, :3]
+    rgb[regions.saturated] = (1.0, 0.0, 1.0)
+    ax.imshow(rgb, interpolation="nearest")
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import Normalize
+
+    fig.colorbar(ScalarMappable(Normalize(0, vmax), colormaps["viridis"]), ax=ax,
+                 label="|fitted − capture| / RMS(capture)")
+    ax.set(title="residual (grey: not fitted, magenta: saturated)")
+    ax.set_axis_off()
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def _plot_regions(path, regions):
+    fig = _figure(6.4, 5.0)
+    ax = fig.subplots()
+    colours = {"background": (0.1, 0.1, 0.1), "edge": (0.4, 0.4, 0.4), "shadowed": (0.2, 0.2, 0.6),
+               "matte": (0.3, 0.7, 0.3), "highlight": (1.0, 0.9, 0.2), "excluded": (0.6, 0.3, 0.1),
+               "saturated": (1.0, 0.0, 1.0)}
+    rgb = np.zeros(regions.object.shape + (3,))
+    for name, colour in colours.items():
+        m = getattr(regions, name)
+        if m is not None:
+            rgb[m] = colour
+    ax.imshow(rgb, interpolation="nearest")
+    from matplotlib.patches import Patch
+
+    ax.legend(handles=[Patch(color=c, label=n) for n, c in colours.items()], loc="lower left", fontsize=7)
+    ax.set_axis_off()
+    ax.set(title="pixel regions")
+    fig.tight_layout()
+    fig.savefig(path)
+
+
+def _fmt(v, digits=4):
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, (int, np.integer)):
+        return str(int(v))
+    v = float(v)
+    if not math.isfinite(v):
+        return "—"
+    return f"{v:.{digits}g}"
+
+
+def _report_md(result, quality, files):
+    p, c = result.params, result.classical
+    lines = ["# reflectfit estimate", ""]
+    lines += [f"Captures: {', '.join(f'`{n}`' for n in result.capture_names)}  ",
+              f"Scenes: {', '.join(f'`{s}`' for s in result.scene_paths)}  ",
+              f"Camera: {result.camera.name} ({result.camera.num_bands} bands: {', '.join(result.camera.band_names)})",
+              ""]
+    if result.warnings:
+        lines += ["## Warnings", ""] + [f"- {w}" for w in result.warnings] + [""]
+    lines += ["## Parameters", "",
+              "| parameter | estimate | std. error | determined | classical |",
+              "|---|---|---|---|---|"]
+    n_final = p.n if not isinstance(p.n, Spectrum) else float(np.mean(p.n.values))
+    n_class = c.n if not isinstance(c.n, Spectrum) else float(np.mean(c.n.values))
+    rows = [("α (body weight)", p.alpha, "alpha", c.alpha), ("β (interface weight)", p.beta, "beta", c.beta),
+            ("γ (roughness, rad)", p.gamma, "gamma", c.gamma), ("n (refractive index)", n_final, "n", n_class)]
+    for label, v, key, cv in rows:
+        det = p.determined.get(key, True)
+        note = "" if det else " (assumed)"
+        lines.append(f"| {label} | {_fmt(v)}{note} | {_fmt(p.stderr.get(key))} | {_fmt(bool(det))} | {_fmt(cv)} |")
+    lines.append(f"| γ (degrees) | {_fmt(math.degrees(p.gamma))} | {_fmt(math.degrees(p.stderr.get('gamma') or math.nan))}"
+                 " | | |")
+    diag = p.extra.get("diagnostics", {})
+    lines += ["", f"Scale convention: {diag.get('convention', '')}.", ""]
+    if result.illuminant is not None:
+        lines += [f"Illuminant: family `{result.illuminant.family}`, parameters "
+                  f"`{_short(result.illuminant.parameters)}`, band residual {_fmt(result.illuminant.residual, 3)}.",
+                  ""]
+    lines += [f"Reflectance band residual {_fmt(result.reflectance.residual, 3)}.", "",
+              "## Fit quality", "", "| capture | fitted pixels | highlight pixels | saturated | re-render rel. RMSE |",
+              "|---|---|---|---|---|"]
+    for name, r, q in zip(result.capture_names, result.regions, quality):
+        cnt = r.counts()
+        lines.append(f"| `{name}` | {cnt.get('fitted', 0)} | {cnt.get('highlight', 0)} | {cnt.get('saturated', 0)} "
+                     f"| {_fmt(q, 3)} |")
+    g = result.geometric
+    lines += ["", f"Geometric fit: residual σ = {_fmt(g.sigma)}, θQ span of highlight pixels "
+              f"{_fmt(g.theta_q_span_deg, 3)}°.", ""]
+    ref = result.refinement
+    if ref is not None:
+        lines += [f"Refinement: {ref.iterations} Adam iterations at {ref.spp} spp (two decorrelated renders per "
+                  f"iteration); check loss {_fmt(ref.initial_check_loss)} → {_fmt(ref.final_check_loss)}, "
+                  f"{'kept' if ref.accepted else 'rejected (the classical estimate fits as well or better)'}.", ""]
+    lines += ["## Time per stage", "", "| stage | seconds |", "|---|---|"]
+    lines += [f"| {k} | {v:.2f} |" for k, v in result.timings.items()]
+    lines += ["", "## Files", ""] + [f"- `{f}`" for f in files] + [""]
+    return "\n".join(lines)
+
+
+def _short(d):
+    s = ", ".join(f"{k}={_fmt(v) if isinstance(v, (int, float)) else v}" for k, v in d.items())
+    return s[:200]
+
+
+def write_outputs(result, out_dir, *, fitted_spp=FITTED_SPP):
+    """Write every output of ``reflectfit estimate`` into ``out_dir`` (created if needed).
+
+    Parameters
+    ----------
+    result : EstimateResult
+    out_dir : str or Path
+    fitted_spp : int
+        Samples per pixel of the re-rendered captures.
+
+    Returns
+    -------
+    (files, quality): the file names written, and the re-render relative RMSE per capture.
+    """
+    from ..sensors import write_exr
+
+    out = ensure_out_dir(out_dir)
+    stage = Path(tempfile.mkdtemp(prefix=".reflectfit-estimate-", dir=out))
+    try:
+        files, quality = [], []
+        names = result.camera.band_names
+        for c, (capture, regions) in enumerate(zip(result.captures, result.regions)):
+            fitted = rerender(result, c, spp=fitted_spp).astype(np.float64)
+            quality.append(fit_quality(capture, fitted, regions.fitted))
+            sfx = _suffix(c)
+            write_exr(stage / f"fitted{sfx}.exr", fitted, names)
+            residual = np.where(regions.object[..., None], capture - fitted, 0.0)
+            write_exr(stage / f"residual{sfx}.exr", residual, names)
+            _plot_residual(stage / f"residual{sfx}.png", capture, fitted, regions)
+            _plot_regions(stage / f"regions{sfx}.png", regions)
+            files += [f"fitted{sfx}.exr", f"residual{sfx}.exr", f"residual{sfx}.png", f"regions{sfx}.png"]
+        params = result.params
+        diag = dict(params.extra.get("diagnostics", {}))
+        diag["rerender_relative_rmse"] = [float(q) for q in quality]
+        diag["timings_s"] = {k: float(v) for k, v in result.timings.items()}
+        diag["warnings"] = list(result.warnings)
+        params.extra = dict(params.extra, diagnostics=diag)
+        write_params(stage / "params.json", params)
+        _plot_spectra(stage / "spectra.png", result)
+        _plot_convergence(stage / "convergence.png", result)
+        files = ["params.json"] + files + ["spectra.png", "convergence.png", "report.md"]
+        (stage / "report.md").write_text(_report_md(result, quality, files))
+        for f in files:
+            os.replace(stage / f, out / f)
+        return files, quality
+    finally:
+        shutil.rmtree(stage, ignore_errors=True)
