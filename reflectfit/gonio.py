@@ -37,15 +37,15 @@ Scale convention: the data fix only the product α S(λ). reflectfit reports α 
 body's diffuse reflectance, i.e. its radiance factor), unless that exceeds 1 somewhere, in which case S is
 divided by its maximum and α carries the rest (as :mod:`reflectfit.params` does). The standard error of α is
 therefore reported as ``null``; the uncertainty of the body term is in ``stderr["reflectance"]`` (per
-wavelength, of S). Standard errors come from the Jacobian of all parameters at the solution,
-cov = s² (JᵀJ)⁻¹ with s² = RSS / (N − p).
+wavelength, of S). Standard errors come from the Jacobian J of all parameters at the solution, with the
+heteroscedasticity-consistent covariance (JᵀJ)⁻¹ Jᵀ diag(rᵢ²) J (JᵀJ)⁻¹ · N/(N − p) (White, 1980).
 
 References
 ----------
 S. Tominaga, N. Tanaka, "Estimating reflection parameters from a single color image", IEEE CG&A 20(5), 2000
 (Phong model). N. Tanaka, S. Tominaga, "Estimation of a 3D spectral reflection model for color image
 rendering", eq. (1). K. E. Torrance, E. M. Sparrow, JOSA 57(9), 1967. G. H. Golub, V. Pereyra, SIAM J. Numer.
-Anal. 10(2), 1973.
+Anal. 10(2), 1973. H. White, Econometrica 48(4), 1980.
 """
 
 import csv
@@ -84,8 +84,8 @@ __all__ = [
 COLUMNS = ("theta_i_deg", "theta_r_deg", "phi_deg", "wavelength", "radiance_factor")
 
 #: Default sampling of :func:`synthesize_measurements` (degrees and nanometres).
-DEFAULT_THETA_I_DEG = (0.0, 15.0, 30.0, 45.0, 60.0, 75.0)
-DEFAULT_THETA_R_DEG = tuple(float(x) for x in np.arange(0.0, 85.0 + 1e-9, 5.0))
+DEFAULT_THETA_I_DEG = (0.0, 15.0, 30.0, 45.0, 60.0, 70.0)
+DEFAULT_THETA_R_DEG = tuple(float(x) for x in np.arange(0.0, 80.0 + 1e-9, 5.0))
 DEFAULT_PHI_DEG = (0.0, 90.0, 135.0, 165.0, 180.0)
 DEFAULT_WAVELENGTHS_NM = tuple(float(x) for x in np.arange(400.0, 700.0 + 1e-9, 10.0))
 
@@ -481,12 +481,16 @@ def _split_body(coef_body):
 
 
 def _covariance(J, residual):
-    dof = max(J.shape[0] - J.shape[1], 1)
-    s2 = float(residual @ residual) / dof
+    """Covariance of the least-squares parameters: the heteroscedasticity-consistent ("sandwich", HC1)
+    estimate (JᵀJ)⁻¹ Jᵀ diag(rᵢ²) J (JᵀJ)⁻¹ · N/(N − p) (White, 1980), because measurement noise is rarely
+    of equal variance over rows whose radiance factor spans two orders of magnitude."""
+    N, p = J.shape
     try:
-        return s2 * np.linalg.pinv(J.T @ J)
+        bread = np.linalg.pinv(J.T @ J)
     except np.linalg.LinAlgError:
-        return np.full((J.shape[1], J.shape[1]), np.nan)
+        return np.full((p, p), np.nan)
+    meat = (J * (residual ** 2)[:, None]).T @ J
+    return bread @ meat @ bread * (N / max(N - p, 1))
 
 
 def _check_size(meas, n_nonlinear):

@@ -1,7 +1,7 @@
 """Write examples/gonio_example.csv: synthetic goniospectral measurements of the Torrance–Sparrow model.
 
 Parameters: α = 1/π, β = 1, γ = 0.15 rad, n = 1.5, S(λ) = reflectfit.gonio.default_reflectance(), 1 %
-multiplicative Gaussian noise (seed 0); θi ∈ {0, 15, 30, 45, 60, 75}°, θr = 0…85° every 5°,
+multiplicative Gaussian noise (seed 0); θi ∈ {0, 15, 30, 45, 60, 70}°, θr = 0…80° every 5°,
 φ ∈ {0, 90, 135, 165, 180}°, λ = 400…700 nm every 20 nm. Run: ``.venv/bin/python tools/make_gonio_example.py``
 and then ``reflectfit gonio examples/gonio_example.csv --out /tmp/gonio``.
 """
