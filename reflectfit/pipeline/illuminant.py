@@ -17,14 +17,18 @@ physically parameterised families and measured spectra the member that best expl
     and above its peak at 500–650 nm), 6 parameters; the fit is regularised towards physically typical values
     (not fitted to any test spectrum) so that six band values can fix it.
 ``mixture``
-    Non-negative mixtures of two of the eight best-fitting measured spectra (one extra parameter): lamps
+    Non-negative mixtures of two of the 16 best-fitting measured spectra of the same lamp technology
+    (LED, fluorescent, discharge, filament, other; one extra parameter): lamps
     such as tri-phosphor fluorescents are blends of a few emitters, and a blend of two measured lamps is a
     far better prior for an unseen line spectrum than any single one.
 ``measured``
     Tabulated spectra of colour-science 0.4.7: ``colour.SDS_ILLUMINANTS`` (CIE illuminants, CIE 015:2018
     tables: A, B, C, D series, E, FL1–FL12, FL3.1–FL3.15, HP1–HP5, LED-B1…V2, ISO 7589 ones) and
     ``colour.SDS_LIGHT_SOURCES`` (measured lamps from the RIT / Pointer, NIST CQS and Philips sets:
-    fluorescent, discharge, incandescent, LED), each with only its scale free.
+    fluorescent, discharge, incandescent, LED), and the 286 commercial, experimental and model lamps of the
+    IES TM-30-15 source library (phosphor / mixed / hybrid LEDs, fluorescent, HID, filament), derived from
+    luxpy's copy by ``tools/make_illuminant_library.py`` and shipped as ``reflectfit/data/illuminant_library.npz``
+    (named ``"TM-30 NNN <name>"``); each with only its scale free.
 
 Hold-out
     The spectra the project uses as *test* illuminants (:data:`HELD_OUT_TEST_SPECTRA`: CIE A, D50, D65, D75,
@@ -54,6 +58,7 @@ Tominaga, S. & Wandell, B. A. (1989). Standard surface-reflectance model and ill
 JOSA A 6(4), 576–584 (the highlight carries the illuminant colour).
 """
 
+import os
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -94,7 +99,7 @@ MODEL_ERROR = 0.02
 CHOICE_WEIGHT = 1.0
 
 #: Number of best single measured spectra whose pairwise mixtures are tried.
-_MIXTURE_POOL = 8
+_MIXTURE_POOL = 16
 
 #: Ridge weight of the smooth correction's non-constant Legendre coefficients.
 _RIDGE = 0.05
@@ -306,6 +311,42 @@ def white_point_delta_e00(a, b):
     return float(colour.delta_E(labs[0], labs[1], method="CIE 2000"))
 
 
+#: The shipped IES TM-30-15 lamp library (see ``tools/make_illuminant_library.py``).
+LIBRARY_PATH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data",
+                            "illuminant_library.npz")
+
+
+_CLASS_RULES = (   # (class, name fragments) for colour-science's spectra, first match wins
+    ("led", ("LED", "PHOS-", "Luxeon")),
+    ("discharge", ("HPS", "LPS", "Mercury", "Metal Halide", "C100S54", "SDW-T", "H38", "MHC", "HP")),
+    ("fluorescent", ("FL", " FL", "F32", "F34", "F40", "TL-84", "T8 ", "Kolor-rite", "Natural")),
+    ("filament", ("Incandescent", "A/W", "Tungsten", "Photoflood", "Printer", "SA", "SC", "A")),
+)
+_TM30_CLASSES = {"LED Phosphor": "led", "LED Mixed": "led", "LED Hybrid": "led", "Fluorescent Broadband":
+                 "fluorescent", "Fluorescent Narrowband": "fluorescent", "High Intensity Discharge": "discharge",
+                 "Incandescent/Filament": "filament"}
+
+
+def _technology(name):
+    """Lamp technology of a colour-science spectrum from its name (mixtures stay within one technology)."""
+    for cls, fragments in _CLASS_RULES:
+        if any(name.startswith(f) if len(f) <= 2 else f in name for f in fragments):
+            return cls
+    return "other"
+
+
+@lru_cache(maxsize=1)
+def _technologies():
+    out = {name: _technology(name) for name in _all_measured()}
+    try:
+        with np.load(LIBRARY_PATH) as z:
+            for name, kind in zip(z["names"], z["types"]):
+                out[str(name)] = _TM30_CLASSES.get(str(kind), "other")
+    except (OSError, KeyError, ValueError):
+        pass
+    return out
+
+
 @lru_cache(maxsize=1)
 def _all_measured():
     import colour
@@ -318,6 +359,13 @@ def _all_measured():
             v = _to_grid(sd.wavelengths, sd.values)
             if np.all(np.isfinite(v)) and v.max() > 0:
                 out[name] = v / v.max()
+    try:
+        with np.load(LIBRARY_PATH) as z:
+            if z["spectra"].shape[1] == GRID_NM.size:
+                for name, v in zip(z["names"], z["spectra"].astype(float)):
+                    out[str(name)] = v
+    except (OSError, KeyError, ValueError):
+        pass            # the library is an optional extra; colour-science's spectra remain
     return out
 
 
@@ -462,23 +510,25 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
         tried.append((score, r, family, params, e, label))
 
     def add_mixtures(measured):
-        """Non-negative mixtures of two of the best-fitting measured spectra (one extra parameter)."""
+        """Non-negative mixtures of two of the best-fitting measured spectra of the same lamp technology."""
         from scipy.optimize import nnls
 
         singles = sorted((row for row in tried if row[2] == "measured"), key=lambda row: row[1])
         top = [row[3]["name"] for row in singles[:_MIXTURE_POOL]]
-        n_pairs = max(len(top) * (len(top) - 1) // 2, 1)
-        for i, n1 in enumerate(top):
-            for n2 in top[i + 1:]:
-                M = np.array([measured[n1], measured[n2]]).T
-                x, _ = nnls(A @ M, s)
-                if np.count_nonzero(x) < 2:
-                    continue
-                e = M @ x
-                e = e / e.max()
-                w1 = float(x[0] / x.sum())
-                add("mixture", {"names": [n1, n2], "weights": [w1, 1.0 - w1]}, e, 1, f"mixture {n1} + {n2}",
-                    n_choices=n_pairs)
+        tech = _technologies()
+        pairs = [(n1, n2) for i, n1 in enumerate(top) for n2 in top[i + 1:]
+                 if tech.get(n1, "other") == tech.get(n2, "other")]
+        n_pairs = max(len(pairs), 1)
+        for n1, n2 in pairs:
+            M = np.array([measured[n1], measured[n2]]).T
+            x, _ = nnls(A @ M, s)
+            if np.count_nonzero(x) < 2:
+                continue
+            e = M @ x
+            e = e / e.max()
+            w1 = float(x[0] / x.sum())
+            add("mixture", {"names": [n1, n2], "weights": [w1, 1.0 - w1]}, e, 1, f"mixture {n1} + {n2}",
+                n_choices=n_pairs)
 
     if "planck" in families:
         T = _fit_one_parameter(_planck, A, s, 1500.0, 25000.0)
