@@ -224,7 +224,6 @@ def fit_geometric(weights, values, *, gamma0=0.1, n0=1.5, fit_n=None, progress=N
     fit_n = (C > 1) if fit_n is None else bool(fit_n)
     Y = np.concatenate([np.asarray(v, float) for v in values], axis=0)
     A = np.concatenate([w.body() for w in weights])
-    K = Y.shape[1]
     scale = max(float(np.sqrt(np.mean(Y ** 2))), 1e-30)
     history = []
 
@@ -246,18 +245,14 @@ def fit_geometric(weights, values, *, gamma0=0.1, n0=1.5, fit_n=None, progress=N
         progress(0.3, "γ grid")
     lo = [math.log(GAMMA_BOUNDS_RAD[0])] + ([N_BOUNDS[0]] if fit_n else [])
     hi = [math.log(GAMMA_BOUNDS_RAD[1])] + ([N_BOUNDS[1]] if fit_n else [])
-    starts = [math.log(grid[j])]
+    start = [math.log(grid[j])]
     if fit_n:
-        best = None
-        for ns in (1.3, 1.5, 1.8, 2.2):
-            res = least_squares(projected, [starts[0], ns], bounds=(lo, hi), x_scale=[0.1, 0.1], diff_step=1e-4,
-                                xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=60)
-            if best is None or res.cost < best.cost:
-                best = res
-        res = best
-    else:
-        res = least_squares(projected, starts, bounds=(lo, hi), x_scale=[0.1], diff_step=1e-4,
-                            xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=60)
+        # coarse grid on n at the best γ, then the joint least squares from the best node
+        n_grid = np.arange(N_BOUNDS[0] + 0.15, 2.6, 0.1)
+        n_costs = [float(np.sum(projected(np.array([start[0], nn])) ** 2)) for nn in n_grid]
+        start.append(float(n_grid[int(np.argmin(n_costs))]))
+    res = least_squares(projected, start, bounds=(lo, hi), x_scale=[0.1] * len(start), diff_step=1e-4,
+                        xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=80)
     if progress:
         progress(0.8, "γ, n least squares")
     gamma = math.exp(res.x[0])

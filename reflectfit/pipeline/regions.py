@@ -54,23 +54,20 @@ class Regions:
 
 
 def detect_saturation(capture, *, min_pixels=4, rel_tol=1e-6):
-    """A saturation level guessed from a capture: the maximum of a band when at least ``min_pixels`` pixels
-    share it (a clipping plateau), else ``None``.
+    """A saturation level guessed from a capture: its maximum (over all pixels and bands — a sensor saturates
+    at one level) when at least ``min_pixels`` values share it (a clipping plateau), else ``None``.
 
     Parameters
     ----------
     capture : array of shape (H, W, K)
         Band values.
     """
-    best = None
-    for k in range(capture.shape[-1]):
-        band = capture[..., k]
-        top = float(np.max(band))
-        if top <= 0:
-            continue
-        if np.count_nonzero(band >= top * (1 - rel_tol)) >= min_pixels:
-            best = top if best is None else min(best, top)
-    return best
+    top = float(np.max(capture))
+    if top <= 0:
+        return None
+    if np.count_nonzero(capture >= top * (1 - rel_tol)) >= min_pixels:
+        return top
+    return None
 
 
 def read_mask(path, size):

@@ -1,0 +1,233 @@
+"""Accuracy of ``reflectfit estimate`` on synthetic captures whose truth is known; prints a markdown table.
+
+Test set: reflectances and illuminants held out of the estimators' training data (ColorChecker BabelColor
+patches; CIE D50, A, FL2 and LED-B3, see :data:`reflectfit.pipeline.illuminant.HELD_OUT_TEST_SPECTRA`), the
+scenes in ``scenes/`` (sphere, cylinder, the vase mesh with interreflections) with two light positions, with and
+without sensor noise (full well 5000 e⁻, read noise 4 e⁻), with clipped highlights, and two captures with the
+light moved (n).
+
+The scene files are given the true illuminant's luminance on their point emitters (the estimate's scale
+convention, see :mod:`reflectfit.pipeline.estimate`), so α, β and α·S are comparable with the truth.
+
+Metrics
+-------
+γ err      relative error of γ
+n err      |n − n_true| (only when determined)
+S RMSE     RMSE over 400–700 nm of S after the best positive scale onto S_true (the shape; the level of S is a
+           convention shared with α)
+αS err     RMSE over 400–700 nm of α·S − α_true·S_true, relative to the RMS of α_true·S_true
+E angle    spectral angle (degrees, 400–700 nm) between estimated and true E
+re-render  relative RMSE of a render of the estimate against a render of the truth over the fitted pixels,
+           both at 1024 spp **with the same seed** (common random numbers: the Monte Carlo noise the two share
+           cancels, so this measures the model difference, not the renderer's noise)
+
+Usage::
+
+    .venv/bin/python benchmarks/accuracy_table.py [--quick] [--out benchmarks/RESULTS_estimate.md]
+"""
+
+import argparse
+import math
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+import reflectfit  # noqa: E402,F401  (selects the variant)
+from reflectfit.params import ModelParams  # noqa: E402
+from reflectfit.scene import load_scene, render_bands  # noqa: E402
+from reflectfit.sensors import apply_sensor_noise, default_camera  # noqa: E402
+from reflectfit.spectra import GRID_NM, Spectrum, luminance, named_illuminant  # noqa: E402
+
+VIS = (GRID_NM >= 400) & (GRID_NM <= 700)
+
+
+def patch(name):
+    import colour
+
+    sd = colour.SDS_COLOURCHECKERS["BabelColor Average"][name]
+    return Spectrum(GRID_NM, np.interp(GRID_NM, sd.wavelengths, sd.values), name=name)
+
+
+def illuminant(name, peak=100.0):
+    e = named_illuminant(name)(GRID_NM)
+    return Spectrum(GRID_NM, e / e[VIS].max() * peak, name=name)
+
+
+def scene_with(src, tmpdir, tag, *, light=None, illum=None):
+    """A copy of scene ``src`` in ``tmpdir`` with the point light moved and its intensity set to ``illum`` (file
+    names made absolute so meshes still resolve)."""
+    import xml.etree.ElementTree as ET
+
+    from reflectfit.scene import spectrum_xml
+
+    tree = ET.parse(src)
+    root = tree.getroot()
+    for em in root.iter("emitter"):
+        if em.get("type") != "point":
+            continue
+        for child in list(em):
+            if child.get("name") == "intensity" or (light is not None and child.get("name") == "position"):
+                em.remove(child)
+        if light is not None:
+            em.append(ET.fromstring(f'<point name="position" x="{light[0]}" y="{light[1]}" z="{light[2]}"/>'))
+        em.append(ET.fromstring(spectrum_xml("intensity", illum)))
+    for el in root.iter("string"):
+        if el.get("name") == "filename":
+            el.set("value", str((Path(src).parent / el.get("value")).resolve()))
+    out = Path(tmpdir) / f"{tag}_{Path(src).name}"
+    tree.write(out)
+    return str(out)
+
+
+def metrics(result, truth, truth_scenes, camera, defaults, spp=1024, seed=4242):
+    from reflectfit.pipeline.refine import reload_with_params
+
+    p = result.params
+    S_t, S_e = truth.reflectance(GRID_NM)[VIS], p.reflectance(GRID_NM)[VIS]
+    k = float(S_e @ S_t) / max(float(S_e @ S_e), 1e-30)
+    E_t, E_e = truth.illuminant(GRID_NM)[VIS], p.illuminant(GRID_NM)[VIS]
+    cosang = float(E_t @ E_e) / (np.linalg.norm(E_t) * np.linalg.norm(E_e))
+    aS_t, aS_e = truth.alpha * S_t, p.alpha * S_e
+    rer = []
+    for c, (path, reg) in enumerate(zip(truth_scenes, result.regions)):
+        Lt = load_scene(path, camera, truth, defaults=defaults)
+        it = render_bands(Lt, spp=spp, seed=seed)
+        ie = render_bands(reload_with_params(result.scenes[c], p), spp=spp, seed=seed)
+        m = reg.fitted
+        rer.append(float(np.sqrt(np.mean((ie[m] - it[m]) ** 2)) / np.sqrt(np.mean(it[m] ** 2))))
+    return {
+        "gamma_err": abs(p.gamma - truth.gamma) / truth.gamma,
+        "n_err": abs(p.n - truth.n) if p.determined.get("n") else math.nan,
+        "S_rmse": float(np.sqrt(np.mean((k * S_e - S_t) ** 2))),
+        "aS_err": float(np.sqrt(np.mean((aS_e - aS_t) ** 2)) / np.sqrt(np.mean(aS_t ** 2))),
+        "E_angle": math.degrees(math.acos(min(1.0, cosang))),
+        "rerender": max(rer),
+        "beta_err": abs(p.beta - truth.beta) / truth.beta,
+    }
+
+
+def run_case(case, camera, tmpdir):
+    from reflectfit.pipeline.estimate import estimate
+
+    truth = ModelParams(alpha=case.get("alpha", 0.3), beta=case.get("beta", 0.5), gamma=case.get("gamma", 0.12),
+                        n=case.get("n", 1.5), reflectance=patch(case["patch"]), illuminant=illuminant(case["illum"]))
+    defaults = {"width": case["size"][0], "height": case["size"][1]}
+    lights = case["lights"]
+    paths = [scene_with(ROOT / "scenes" / case["scene"], tmpdir, f"{case['id']}_{i}", light=l,
+                        illum=truth.illuminant) for i, l in enumerate(lights)]
+    captures = []
+    for i, path in enumerate(paths):
+        L = load_scene(path, camera, truth, defaults=defaults)
+        img = render_bands(L, spp=case.get("truth_spp", 2048), seed=11 + i)
+        sat = None
+        if case.get("clip"):
+            # clip the highlight, not the body: saturation between the brightest body value and the peak
+            import dataclasses
+
+            body = render_bands(load_scene(path, camera, dataclasses.replace(truth, beta=0.0), defaults=defaults),
+                                spp=256, seed=5)
+            b = float(body.max())
+            sat = b + case["clip"] * (float(img.max()) - b)
+        if case.get("noise"):
+            sat = sat or 1.2 * float(img.max())
+            img = apply_sensor_noise(img, saturation=sat, full_well_e=5000, read_noise_e=4, seed=100 + i)
+        elif sat is not None:
+            img = np.minimum(img, sat)
+        captures.append(img)
+    scenes = [load_scene(p, camera, defaults=defaults) for p in paths]
+    t0 = time.perf_counter()
+    result = estimate(captures, scenes, camera, saturation=sat, progress=False,
+                      refine_iterations=case.get("iterations"))
+    elapsed = time.perf_counter() - t0
+    m = metrics(result, truth, paths, camera, defaults)
+    m["time_s"] = elapsed
+    m["determined"] = "".join(k[0] for k, v in result.params.determined.items() if v)
+    m["warnings"] = len(result.warnings)
+    m["clipped_fitted"] = int(sum(np.count_nonzero(r.saturated & r.fitted) for r in result.regions))
+    m["refined"] = bool(result.refinement.accepted)
+    return m
+
+
+def cases(quick=False):
+    size = (64, 48) if quick else (96, 72)
+    L1, L2, L3 = (3, 2.5, 5), (-2, 3, 4), (6, 1, -1)
+    out = [
+        dict(id="sph-lightskin-D50", scene="sphere.xml", patch="light skin", illum="D50", lights=[L1]),
+        dict(id="sph-foliage-A", scene="sphere.xml", patch="foliage", illum="A", lights=[L2]),
+        dict(id="sph-red-FL2", scene="sphere.xml", patch="moderate red", illum="FL2", lights=[L1]),
+        dict(id="sph-bluesky-LEDB3", scene="sphere.xml", patch="blue sky", illum="LED-B3", lights=[L2]),
+        dict(id="sph-lightskin-D50-noise", scene="sphere.xml", patch="light skin", illum="D50", lights=[L1],
+             noise=True),
+        dict(id="sph-foliage-A-noise", scene="sphere.xml", patch="foliage", illum="A", lights=[L2], noise=True),
+        dict(id="sph-purplishblue-D65-clipped", scene="sphere.xml", patch="purplish blue", illum="D65", lights=[L1],
+             clip=0.15),
+        dict(id="sph-yellow-D65-2lights-n1.6", scene="sphere.xml", patch="yellow", illum="D65", lights=[L1, L3],
+             n=1.6),
+        dict(id="sph-yellow-D65-2lights-n1.6-noise", scene="sphere.xml", patch="yellow", illum="D65",
+             lights=[L1, L3], n=1.6, noise=True),
+        dict(id="cyl-orange-D50", scene="cylinder.xml", patch="orange", illum="D50", lights=[(-3, 1.5, 5)]),
+        dict(id="cyl-purple-A-noise", scene="cylinder.xml", patch="purple", illum="A", lights=[(2, 2, 5)],
+             noise=True),
+        dict(id="vase-bluishgreen-D65", scene="vase.xml", patch="bluish green", illum="D65", lights=[(2.5, 3, 5)]),
+    ]
+    if quick:
+        out = out[:3] + out[6:8]
+    for c in out:
+        c["size"] = size
+    return out
+
+
+COLUMNS = [("case", None), ("γ err %", "gamma_err"), ("n err", "n_err"), ("S RMSE", "S_rmse"), ("αS err %", "aS_err"),
+           ("β err %", "beta_err"), ("E angle °", "E_angle"), ("re-render %", "rerender"), ("determined", "determined"),
+           ("refined", "refined"), ("time s", "time_s")]
+
+
+def fmt(key, v):
+    if isinstance(v, str):
+        return v
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    if key in ("gamma_err", "aS_err", "beta_err", "rerender"):
+        return f"{100 * v:.2f}"
+    if key == "time_s":
+        return f"{v:.1f}"
+    return f"{v:.3f}" if key != "E_angle" else f"{v:.2f}"
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer, smaller cases")
+    ap.add_argument("--out", default=None, help="also write the table into this markdown file")
+    args = ap.parse_args(argv)
+    camera = default_camera()
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for case in cases(args.quick):
+            m = run_case(case, camera, tmp)
+            m["case"] = case["id"]
+            rows.append(m)
+            print(" | ".join(fmt(k, m[k]) if k else m["case"] for _, k in COLUMNS), file=sys.stderr)
+    size = cases(args.quick)[0]["size"]
+    lines = [f"Accuracy of `reflectfit estimate` ({size[0]}×{size[1]} captures, truth at 2048 spp; "
+             "noise: full well 5000 e⁻, read 4 e⁻; clipped: saturation at body max + 0.15 × (peak − body max); "
+             "determined: a=α b=β g=γ n=n)", "",
+             "| " + " | ".join(c for c, _ in COLUMNS) + " |", "|" + "---|" * len(COLUMNS)]
+    for m in rows:
+        lines.append("| " + " | ".join(fmt(k, m[k]) if k else m["case"] for _, k in COLUMNS) + " |")
+    table = "\n".join(lines)
+    print(table)
+    if args.out:
+        Path(args.out).write_text(table + "\n")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
