@@ -63,7 +63,7 @@ def test_reflectances():
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("rfl_dir", help="luxpy/data/rfls directory")
-    ap.add_argument("--components", type=int, default=12)
+    ap.add_argument("--components", type=int, default=20)
     ap.add_argument("--dedup", type=float, default=0.01, help="RMSE (400–700 nm) below which a training "
                     "spectrum counts as a duplicate of a test spectrum")
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "..", "reflectfit", "data",

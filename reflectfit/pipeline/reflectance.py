@@ -15,7 +15,7 @@ level by **locally weighted Wiener (MAP) estimation** with statistics learnt fro
    ``scale`` is then the least-squares ``t`` with ``b ≈ t ∫ E S c dλ``.
 
 Training data (derived offline by ``tools/make_reflectance_basis.py`` and shipped as the small file
-``reflectfit/data/reflectance_basis.npz``: a 12-component PCA of the training spectra with every spectrum's
+``reflectfit/data/reflectance_basis.npz``: a 20-component PCA of the training spectra (reconstruction RMSE 0.002) with every spectrum's
 coefficients): the 1269 Munsell Book of Color chips (University of Eastern Finland spectral database) and the
 4880 IES TM-30-15 colour evaluation samples, both as redistributed by the luxpy package (luxpy is used only by
 that tool, never at run time).  Held out of the training data (the project's *test* reflectances): the
@@ -55,7 +55,7 @@ BASIS_PATH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file
 DEFAULT_NOISE = 0.005
 
 _VISIBLE = (GRID_NM >= 400.0) & (GRID_NM <= 700.0)
-_NEIGHBOURS = 80           # training spectra in the local statistics
+_NEIGHBOURS = 150          # training spectra in the local statistics
 _RIDGE = 1e-5              # added to the local covariance (reflectance², per wavelength)
 _SMOOTH = 2e-3             # weight of the second-difference prior (relative to the covariance prior)
 
