@@ -42,8 +42,8 @@ heteroscedasticity-consistent covariance (JᵀJ)⁻¹ Jᵀ diag(rᵢ²) J (JᵀJ
 
 References
 ----------
-S. Tominaga, N. Tanaka, "Estimating reflection parameters from a single color image", IEEE CG&A 20(5), 2000
-(Phong model). N. Tanaka, S. Tominaga, "Estimation of a 3D spectral reflection model for color image
+B. T. Phong, "Illumination for computer generated pictures", Comm. ACM 18(6), 1975 (the lobe cos^m ψ; the
+form fitted here, with α S(λ) and 1/cosθi, is the predecessor paper's as SPEC §5 states it). N. Tanaka, S. Tominaga, "Estimation of a 3D spectral reflection model for color image
 rendering", eq. (1). K. E. Torrance, E. M. Sparrow, JOSA 57(9), 1967. G. H. Golub, V. Pereyra, SIAM J. Numer.
 Anal. 10(2), 1973. H. White, Econometrica 48(4), 1980.
 """
@@ -276,8 +276,12 @@ class _PluginEvaluator:
         import mitsuba as mi
 
         from ._variant import ensure_variant
+        from .errors import ReflectfitError
 
         ensure_variant()
+        if mi.variant().startswith("scalar"):
+            raise ReflectfitError(f"goniospectral fitting evaluates all rows at once and needs a vectorised "
+                                  f"Mitsuba variant (llvm_ad_spectral, cuda_ad_spectral), not {mi.variant()}")
         self._mi = mi
         L, V = measurement_directions(meas.theta_i_deg, meas.theta_r_deg, meas.phi_deg)
         self.cos_i = L[:, 2].copy()

@@ -161,6 +161,11 @@ def test_mismatched_images_are_refused(tmp_path):
         cc.compare_images(tmp_path / "a.exr", tmp_path / "small.exr")
     with pytest.raises(InputError, match="channels"):
         cc.compare_images(tmp_path / "a.exr", tmp_path / "bands.exr")
+    nan = np.ones((6, 8, 3))
+    nan[2, 3, 1] = np.nan
+    write_exr(tmp_path / "nan.exr", nan, ["X", "Y", "Z"])
+    with pytest.raises(InputError, match="1 pixel"):
+        cc.compare_images(tmp_path / "a.exr", tmp_path / "nan.exr")
     (tmp_path / "x.jpg").write_bytes(b"not an image")
     with pytest.raises(InputError, match="unsupported"):
         cc.compare_images(tmp_path / "x.jpg", tmp_path / "a.exr")
