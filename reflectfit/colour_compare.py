@@ -30,7 +30,8 @@ brighter image (the larger of the two 99th percentiles) is mapped to Y = 1 (L* =
 the display white (255, 255, 255) is Y = 1. Negative XYZ (Monte Carlo noise, out-of-gamut RGB) are clipped
 to 0. CIELAB uses the D65 white (CIE 1931 2°) for every kind, with no chromatic adaptation: the ΔE00 therefore
 measures the difference as seen by an observer adapted to D65 at that white level. ΔE00 is
-``colour.delta_E(Lab_A, Lab_B, method="CIE 2000")`` (CIE 142-2001; Sharma, Wu & Dalal 2005).
+``colour.delta_E(Lab_A, Lab_B, method="CIE 2000")`` (CIE 142-2001; Sharma, Wu & Dalal 2005). Its statistics
+are over all pixels: a background that is black in both images counts as ΔE00 = 0 and lowers mean and median.
 
 Band statistics
 ---------------
