@@ -156,11 +156,19 @@ def renders():
     return camera, imgs
 
 
-@pytest.mark.slow
-def test_render_matches_numpy_reference(renders):
-    camera, imgs = renders
+@pytest.fixture(scope="module")
+def reference():
+    """The reference image at 16 × 16 points per pixel, at 8 × 8 (for its quadrature error), and the coverage."""
+    camera = default_camera()
     ref, coverage = reference_image(camera, m=16)
     ref_coarse, _ = reference_image(camera, m=8)
+    return ref, ref_coarse, coverage
+
+
+@pytest.mark.slow
+def test_render_matches_numpy_reference(renders, reference):
+    camera, imgs = renders
+    ref, ref_coarse, coverage = reference
     # error of the reference's midpoint rule (over the pixel), estimated from two grid sizes; for interior pixels
     # the integrand is smooth and this is tiny; for silhouette pixels it is the coverage error, O(1/m)
     quad_err = np.abs(ref - ref_coarse)
@@ -201,3 +209,55 @@ def test_render_matches_numpy_reference(renders):
     # silhouette and background pixels too (the midpoint rule's coverage error is part of tol there)
     edge = ~interior
     assert np.all(np.abs(err[edge]) <= 6.0 * tol[edge] + 1e-6 * ref.max())
+
+
+# -- the same comparison through reflectfit's own scene loading ---------------------------------------------------
+_XML = f"""<scene version="3.0.0">
+    <integrator type="direct"><integer name="emitter_samples" value="1"/><integer name="bsdf_samples" value="0"/>
+    </integrator>
+    <sensor type="perspective">
+        <float name="fov" value="{FOV_X_DEG}"/><string name="fov_axis" value="x"/>
+        <transform name="to_world"><lookat origin="0, 0, {CAMERA_Z}" target="0, 0, 0" up="0, 1, 0"/></transform>
+        <sampler type="independent"><integer name="sample_count" value="16"/></sampler>
+        <film type="hdrfilm"><integer name="width" value="{WIDTH}"/><integer name="height" value="{HEIGHT}"/>
+        </film>
+    </sensor>
+    <bsdf type="torrance_sparrow" id="object"/>
+    <shape type="sphere"><ref id="object"/></shape>
+    <emitter type="point"><point name="position" x="{LIGHT[0]}" y="{LIGHT[1]}" z="{LIGHT[2]}"/>
+        <spectrum name="intensity" value="1"/></emitter>
+</scene>
+"""
+
+
+@pytest.mark.slow
+def test_load_scene_render_bands_matches_reference(tmp_path, reference):
+    """``load_scene(xml, camera, params)`` + ``render_bands`` (the path every command uses: the params' BSDF and
+    illuminant put into the scene as 5 nm ``regular`` spectra, film replaced by the camera's bands, box filter
+    since the file names none) gives the same per-band image means as the numpy reference.
+
+    The params' spectra are tabulated every 10 nm on 360–830 nm, so their resampling onto reflectfit's 5 nm grid
+    is exact (piecewise linear), and the reference applies unchanged. Tolerance as in the test above:
+    4 SE (over 16 seeds) + the reference's quadrature error, and the 0.5 % target."""
+    from reflectfit.params import ModelParams
+    from reflectfit.scene import load_scene, render_bands
+    from reflectfit.spectra import Spectrum
+
+    camera = default_camera()
+    path = tmp_path / "sphere.xml"
+    path.write_text(_XML)
+    params = ModelParams(alpha=ALPHA, beta=BETA, gamma=GAMMA, n=Spectrum(NODES_NM, N_NODES),
+                         reflectance=Spectrum(NODES_NM, S_NODES), illuminant=Spectrum(NODES_NM, E_NODES))
+    loaded = load_scene(path, camera, params)
+    assert (loaded.width, loaded.height) == (WIDTH, HEIGHT)
+    np.testing.assert_allclose(loaded.light_positions, [LIGHT])
+    seeds = 16
+    per_seed = np.array([render_bands(loaded, spp=64, seed=s).astype(np.float64).mean(axis=(0, 1))
+                         for s in range(seeds)])
+    mean = per_seed.mean(axis=0)
+    se = per_seed.std(axis=0, ddof=1) / math.sqrt(seeds)
+    ref, ref_coarse, _ = reference
+    ref_mean = ref.mean(axis=(0, 1))
+    q_mean = np.abs(ref - ref_coarse).mean(axis=(0, 1))
+    assert np.all(np.abs(mean - ref_mean) <= 4.0 * se + q_mean), (mean, ref_mean, se, q_mean)
+    assert np.all(np.abs(mean / ref_mean - 1.0) < 0.005), mean / ref_mean - 1.0
