@@ -396,6 +396,9 @@ class GonioFit:
         Fitted radiance factor at each row.
     nfev : int
         Model evaluations used by the nonlinear search (grid included).
+    notes : list of str
+        Warnings about the fit, e.g. a parameter at the bound of its search range (the model then cannot
+        represent the data well).
     """
 
     model: str
@@ -406,6 +409,7 @@ class GonioFit:
     rms: float
     predicted: np.ndarray
     nfev: int = 0
+    notes: list = field(default_factory=list)
 
     @property
     def body_reflectance(self):
@@ -497,6 +501,14 @@ def _covariance(J, residual):
     return bread @ meat @ bread * (N / max(N - p, 1))
 
 
+def _bound_notes(names, x, lo, hi):
+    notes = []
+    for name, v, a, b in zip(names, x, lo, hi):
+        if np.isclose(v, a, rtol=1e-6, atol=0) or np.isclose(v, b, rtol=1e-6, atol=0):
+            notes.append(f"{name} = {v:.4g} is at the bound of its search range [{a:g}, {b:g}]")
+    return notes
+
+
 def _check_size(meas, n_nonlinear):
     n_par = np.unique(meas.wavelength_nm).size + 1 + n_nonlinear
     if len(meas) <= n_par:
@@ -567,8 +579,9 @@ def fit_torrance_sparrow(meas, *, gamma_bounds=(1e-3, 1.5), n_bounds=(1.05, 4.0)
     scale = _PI * alpha
     stderr = {"alpha": None, "beta": float(se[-1]), "gamma": float(se[0]), "n": float(se[1]),
               "reflectance": list(_PI * se[2:-1] / scale)}
+    notes = _bound_notes(("gamma", "n"), x, (gamma_bounds[0], n_bounds[0]), (gamma_bounds[1], n_bounds[1]))
     return GonioFit("torrance_sparrow", {"alpha": alpha, "beta": beta, "gamma": float(x[0]), "n": float(x[1])},
-                    lin.wavelengths, S, stderr, float(np.sqrt(np.mean(r ** 2))), lin.y - r, nfev)
+                    lin.wavelengths, S, stderr, float(np.sqrt(np.mean(r ** 2))), lin.y - r, nfev, notes)
 
 
 def fit_phong(meas, *, exponent_bounds=(0.1, 1e5)):
@@ -610,8 +623,9 @@ def fit_phong(meas, *, exponent_bounds=(0.1, 1e5)):
     alpha, S = _split_body(coef[:-1])
     stderr = {"alpha": None, "beta": float(se[-1]), "exponent": float(se[0]),
               "reflectance": list(_PI * se[1:-1] / (_PI * alpha))}
+    notes = _bound_notes(("exponent",), [m], exponent_bounds[:1], exponent_bounds[1:])
     return GonioFit("phong", {"alpha": alpha, "beta": beta, "exponent": m}, lin.wavelengths, S, stderr,
-                    float(np.sqrt(np.mean(r ** 2))), lin.y - r, nfev)
+                    float(np.sqrt(np.mean(r ** 2))), lin.y - r, nfev, notes)
 
 
 # ------------------------------------------------------------------------------------------------------------

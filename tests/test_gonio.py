@@ -116,6 +116,7 @@ def test_torrance_sparrow_fit_recovers_parameters(ts_data):
     assert abs(ts.params["n"] - TS_TRUTH["n"]) < 0.03
     assert _body_rmse(ts, meas) < 0.005
     assert abs(ts.params["beta"] / TS_TRUTH["beta"] - 1) < 0.05
+    assert ts.notes == []
     lo, hi = _residual_bounds(meas, WAVELENGTHS.size + 3)
     assert lo < ts.rms <= hi
     # the reported standard errors are consistent with the actual errors (within 4 sigma)
@@ -140,6 +141,8 @@ def test_phong_fit_recovers_phong_data_and_ts_does_not(phong_data):
     # the other way round: Torrance–Sparrow cannot reproduce the Phong lobe (measured ~8x the noise level,
     # with n driven to its upper search bound); 3x is the asserted margin
     assert ts.rms > 3 * _noise_level(meas)
+    assert any(note.startswith("n = ") for note in ts.notes)  # n runs to its search bound, and says so
+    assert phong.notes == []
 
 
 def test_fits_are_evaluated_on_every_row(ts_data):

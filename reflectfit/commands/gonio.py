@@ -38,6 +38,8 @@ def summary_table(ts, phong, n_rows):
     p, s = phong.params, phong.stderr
     lines.append(f"{'phong':<17} {phong.rms:>10.4g}  beta={_fmt(p['beta'], s.get('beta'))}  "
                  f"exponent={_fmt(p['exponent'], s.get('exponent'))}  alpha={p['alpha']:.5g}")
+    for fit in (ts, phong):
+        lines.extend(f"note ({fit.model}): {note}" for note in fit.notes)
     return "\n".join(lines)
 
 
