@@ -77,7 +77,8 @@ def test_chi2_interface_lobe(variant, gamma, theta_deg):
 @pytest.mark.slow
 @pytest.mark.parametrize("gamma,theta_deg", [(0.05, 45.0), (0.2, 80.0), (0.6, 0.0)])
 def test_chi2_mixture(variant, gamma, theta_deg):
-    """Both lobes sampled with comparable probability (α S̄ π ≈ β F 4πγ²/ln 2 is not needed: any mix must pass)."""
+    """A real mixture (α = 0.3, β = 0.5, n = 1.7): the interface lobe is chosen with probability from the lower
+    clamp 0.05 (γ = 0.05) to ≈ 0.3 (γ = 0.6); whatever the mix, ``pdf`` must be the density of ``sample``."""
     seed = 100 + GAMMAS.index(gamma)
     ok, messages = _chi2(_xml(0.3, 0.5, gamma, n=1.7), _direction(theta_deg), seed, test_count=12)
     assert ok, messages
