@@ -29,6 +29,7 @@ import sys
 import numpy as np
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), ".."))
+from reflectfit.pipeline.reflectance import held_out_test_reflectances  # noqa: E402
 from reflectfit.spectra import GRID_NM  # noqa: E402
 
 
@@ -42,22 +43,6 @@ def load_training(rfl_dir):
     t = np.load(os.path.join(rfl_dir, "IESTM30_15_R4880.npz"), allow_pickle=True)["_IESTM30_R4880"]
     tm30 = _grid(t[0], t[1:])
     return munsell, tm30
-
-
-def test_reflectances():
-    """The held-out test reflectances (colour-science 0.4.7) on GRID_NM: dict name -> (W,)."""
-    import colour
-
-    out = {}
-    for chart in ("BabelColor Average", "ColorChecker N Ohta", "ISO 17321-1"):
-        for name, sd in colour.SDS_COLOURCHECKERS[chart].items():
-            out[f"{chart}: {name}"] = np.interp(GRID_NM, sd.wavelengths, sd.values)
-    from colour.quality import SDS_TCS, SDS_VS
-
-    for group in (SDS_TCS["CIE 1995"], SDS_VS["NIST CQS 9.0"]):
-        for name, sd in group.items():
-            out[name] = np.interp(GRID_NM, sd.wavelengths, sd.values)
-    return out
 
 
 def main(argv=None):
@@ -75,7 +60,7 @@ def main(argv=None):
     ok = np.all(np.isfinite(train), axis=1) & (train.min(axis=1) >= -0.05) & (train.max(axis=1) <= 1.5)
     train, source = np.clip(train[ok], 0, 1), source[ok]
     vis = (GRID_NM >= 400) & (GRID_NM <= 700)
-    tests = np.array(list(test_reflectances().values()))
+    tests = np.array(list(held_out_test_reflectances().values()))
     d = np.sqrt(((train[:, None, vis] - tests[None, :, vis]) ** 2).mean(axis=2)).min(axis=1)
     keep = d >= args.dedup
     print(f"training spectra: {len(train)} (Munsell {np.sum(source == 0)}, TM-30 {np.sum(source == 1)}); "

@@ -45,7 +45,8 @@ from ..spectra import GRID_NM, Spectrum
 from .illuminant import band_matrix
 
 __all__ = ["ReflectanceBasis", "ReflectanceEstimate", "load_reflectance_basis", "estimate_reflectance",
-           "BASIS_PATH", "DEFAULT_NOISE"]
+           "held_out_test_reflectances", "best_scale", "shape_rmse", "body_colour_delta_e00", "BASIS_PATH",
+           "DEFAULT_NOISE"]
 
 #: The shipped basis file (see the module docstring for its sources).
 BASIS_PATH = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "data",
@@ -58,6 +59,7 @@ _VISIBLE = (GRID_NM >= 400.0) & (GRID_NM <= 700.0)
 _NEIGHBOURS = 150          # training spectra in the local statistics
 _RIDGE = 1e-5              # added to the local covariance (reflectance², per wavelength)
 _SMOOTH = 2e-3             # weight of the second-difference prior (relative to the covariance prior)
+_BOUND_TOL = 0.01          # an unconstrained estimate this far outside 0..1 is redone with the bounds
 
 
 @dataclass
@@ -85,8 +87,11 @@ class ReflectanceBasis:
     sources: list = field(default_factory=list)
 
     def spectra(self):
-        """The training reflectances, array of shape (N, W) (as reconstructed from the PCA)."""
-        return self.mean + self.coefficients @ self.components.T
+        """The training reflectances, array of shape (N, W) (as reconstructed from the PCA; cached)."""
+        cached = self.__dict__.get("_spectra")
+        if cached is None:
+            cached = self.__dict__["_spectra"] = self.mean + self.coefficients @ self.components.T
+        return cached
 
     def project(self, values):
         """Coefficients (M,) of a reflectance on :data:`GRID_NM` (least squares = orthogonal projection)."""
@@ -194,7 +199,7 @@ def estimate_reflectance(band_values, illuminant, camera, *, noise=None, basis=N
 
     G = band_matrix(camera) * E[None, :]                     # (K, W)
     R = basis.spectra()                                       # (N, W)
-    P = R @ G.T                                               # (N, K)
+    P = (G @ basis.mean)[None, :] + basis.coefficients @ (G @ basis.components).T   # (N, K) = R Gᵀ
     a = (P @ b) / np.maximum(np.einsum("ij,ij->i", P, P), 1e-300)
     err = np.linalg.norm(b[None, :] - a[:, None] * P, axis=1) / np.linalg.norm(b)
     err[a <= 0] = np.inf
@@ -210,15 +215,21 @@ def estimate_reflectance(band_values, illuminant, camera, *, noise=None, basis=N
     dX = X - mu
     C = (dX * w[:, None]).T @ dX + _RIDGE * np.eye(R.shape[1])
 
-    # MAP with bounds: ‖(G S − b/level)/σ_k‖² + (S−μ)ᵀ C⁻¹ (S−μ) + λ‖D S‖²,  0 ≤ S ≤ 1
+    # MAP (Wiener) estimate: S = μ + C Gᵀ (G C Gᵀ + N)⁻¹ (y − G μ), with N the band-noise covariance
     y = b / level
     sd_noise = sigma * np.maximum(np.abs(y), 1e-3 * np.abs(y).max())
-    evals, evecs = np.linalg.eigh(C)
-    Ci_half = (evecs / np.sqrt(np.maximum(evals, _RIDGE))).T  # C^{-1/2} up to rotation
-    D = _second_difference(R.shape[1]) * np.sqrt(_SMOOTH / _RIDGE)
-    M = np.vstack([G / sd_noise[:, None], Ci_half, D])
-    rhs = np.concatenate([y / sd_noise, Ci_half @ mu, np.zeros(D.shape[0])])
-    S = lsq_linear(M, rhs, bounds=(0.0, 1.0), method="bvls").x
+    CGt = C @ G.T
+    S = mu + CGt @ np.linalg.solve(G @ CGt + np.diag(sd_noise ** 2), y - G @ mu)
+    if S.min() < -_BOUND_TOL or S.max() > 1.0 + _BOUND_TOL:
+        # the same objective with the bounds 0 ≤ S ≤ 1 and a second-difference smoothness term:
+        # ‖(G S − y)/σ‖² + (S−μ)ᵀ C⁻¹ (S−μ) + λ‖D S‖²
+        evals, evecs = np.linalg.eigh(C)
+        Ci_half = (evecs / np.sqrt(np.maximum(evals, _RIDGE))).T
+        D = _second_difference(R.shape[1]) * np.sqrt(_SMOOTH / _RIDGE)
+        M = np.vstack([G / sd_noise[:, None], Ci_half, D])
+        rhs = np.concatenate([y / sd_noise, Ci_half @ mu, np.zeros(D.shape[0])])
+        S = lsq_linear(M, rhs, bounds=(0.0, 1.0), method="bvls").x
+    S = np.clip(S, 0.0, 1.0)
     peak = S[_VISIBLE].max()
     if peak <= 0:
         S = np.clip(mu, 0, 1)
@@ -229,3 +240,63 @@ def estimate_reflectance(band_values, illuminant, camera, *, noise=None, basis=N
     t = float(q @ b) / float(q @ q)
     residual = float(np.linalg.norm(b - t * q) / np.linalg.norm(b))
     return ReflectanceEstimate(Spectrum(GRID_NM, S, name="estimated reflectance"), t, basis.project(S), residual)
+
+
+# --------------------------------------------------------------------------------------------------------------
+# evaluation helpers (tests, benchmarks/bench_spectral_priors.py)
+
+def held_out_test_reflectances():
+    """The reflectances held out of the basis training data, on :data:`GRID_NM`: dict name -> (W,).
+
+    colour-science 0.4.7's ColorChecker spectra (``colour.SDS_COLOURCHECKERS``: BabelColor Average,
+    ColorChecker N Ohta, ISO 17321-1; 24 patches each), CIE test colour samples TCS01–TCS14
+    (``colour.quality.SDS_TCS['CIE 1995']``) and NIST CQS 9.0 samples VS1–VS15
+    (``colour.quality.SDS_VS['NIST CQS 9.0']``), linearly interpolated and held constant beyond their ends.
+    """
+    import colour
+    from colour.quality import SDS_TCS, SDS_VS
+
+    out = {}
+    for chart in ("BabelColor Average", "ColorChecker N Ohta", "ISO 17321-1"):
+        for name, sd in colour.SDS_COLOURCHECKERS[chart].items():
+            out[f"{chart}: {name}"] = np.interp(GRID_NM, sd.wavelengths, sd.values)
+    for group in (SDS_TCS["CIE 1995"], SDS_VS["NIST CQS 9.0"]):
+        for name, sd in group.items():
+            out[name] = np.interp(GRID_NM, sd.wavelengths, sd.values)
+    return out
+
+
+def best_scale(estimate, truth, mask=_VISIBLE):
+    """Least-squares k with ``k · estimate ≈ truth`` over ``mask`` (default 400–700 nm)."""
+    e, t = np.asarray(estimate, float)[mask], np.asarray(truth, float)[mask]
+    return float(e @ t) / float(e @ e)
+
+
+def shape_rmse(estimate, truth, mask=_VISIBLE):
+    """RMSE (reflectance units, 400–700 nm) between ``truth`` and the best-scaled ``estimate``."""
+    k = best_scale(estimate, truth, mask)
+    return float(np.sqrt(np.mean((k * np.asarray(estimate, float)[mask] - np.asarray(truth, float)[mask]) ** 2)))
+
+
+def body_colour_delta_e00(estimate, truth, illuminant=None):
+    """CIEDE2000 between the colours of two reflectances (the estimate best-scaled to the truth) under an
+    illuminant (default CIE D65), CIE 1931 2° observer, white = the illuminant's own XYZ (Y = 100)."""
+    import colour
+
+    if illuminant is None:
+        sd = colour.SDS_ILLUMINANTS["D65"]
+        E = np.interp(GRID_NM, sd.wavelengths, sd.values)
+    else:
+        E = illuminant(GRID_NM)
+    cmfs = colour.MSDS_CMFS["CIE 1931 2 Degree Standard Observer"]
+    xyz_bar = np.array([np.interp(GRID_NM, cmfs.wavelengths, cmfs.values[:, i], left=0, right=0)
+                        for i in range(3)])
+    white = np.trapezoid(xyz_bar * E, GRID_NM, axis=1)
+    k = best_scale(estimate, truth)
+
+    def lab(S):
+        xyz = np.trapezoid(xyz_bar * E * S, GRID_NM, axis=1) / white[1]
+        return colour.XYZ_to_Lab(xyz, colour.XYZ_to_xy(white))
+
+    return float(colour.delta_E(lab(k * np.asarray(estimate, float)), lab(np.asarray(truth, float)),
+                                method="CIE 2000"))
