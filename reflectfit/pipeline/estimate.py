@@ -279,14 +279,11 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, progress=N
         if obj_values.size == 0 or float(np.max(obj_values)) <= 0.0:
             raise InputError(f"{name}: the capture is black where the object is (all object pixels ≤ 0)")
         if not r.fitted.any():
-            why = []
-            if r.saturated[r.object].all():
-                why.append("saturated")
-            if r.shadowed.all() or r.shadowed[r.object].all():
-                why.append("in shadow")
-            if r.excluded[r.object].all():
-                why.append("masked out")
-            raise InputError(f"{name}: no object pixel can be fitted (all are {' or '.join(why) or 'excluded'})")
+            why = [f"{int(np.count_nonzero(m & r.object))} {label}"
+                   for m, label in ((r.saturated, "saturated"), (r.shadowed, "in shadow"), (r.excluded, "masked out"))
+                   if np.any(m & r.object)]
+            raise InputError(f"{name}: no object pixel can be fitted ({', '.join(why)} of "
+                             f"{int(r.object.sum())} object pixels)")
         sat_obj = int(np.count_nonzero(r.saturated & r.object))
         if sat_obj:
             warnings.append(f"{name}: {sat_obj} saturated object pixel(s) are not fitted")

@@ -51,13 +51,13 @@ from ..spectra import GRID_NM, Spectrum
 __all__ = ["RefineResult", "refine", "render_loss", "reload_with_params", "DEFAULT_ITERATIONS", "DEFAULT_SPP", "REFLECTANCE_COMPONENTS",
            "COEFFICIENT_RIDGE"]
 
-DEFAULT_ITERATIONS = 30
+DEFAULT_ITERATIONS = 40
 DEFAULT_SPP = 8
 #: Principal components of the reflectance basis refined.
 REFLECTANCE_COMPONENTS = 6
 #: Ridge on the spectral coordinates (per unit coordinate², relative to the normalised data loss).
 COEFFICIENT_RIDGE = 1e-4
-_LEARNING_RATES = {"log_alpha": 0.01, "log_beta": 0.01, "log_gamma": 0.01, "n": 0.005, "dc": 0.01, "a": 0.005}
+_LEARNING_RATES = {"log_alpha": 0.025, "log_beta": 0.025, "log_gamma": 0.025, "n": 0.01, "dc": 0.02, "a": 0.01}
 
 
 @dataclass
