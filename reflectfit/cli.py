@@ -60,6 +60,12 @@ def main(argv=None):
             raise
         print(f"reflectfit: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # e.g. `reflectfit export P.json | head`
+        try:
+            sys.stdout = open(os.devnull, "w")
+        except OSError:
+            pass
+        return 0
     except KeyboardInterrupt:
         print("reflectfit: interrupted", file=sys.stderr)
         return 130

@@ -221,7 +221,7 @@ def _load_string_in(xml, directory):
     """Load an XML string with relative file paths (meshes, textures) resolved against ``directory``."""
     import mitsuba as mi
 
-    resolver = mi.Thread.thread().file_resolver()
+    resolver = mi.file_resolver()
     resolver.prepend(str(directory))
     try:
         return mi.load_string(xml)
@@ -235,7 +235,12 @@ def _load_string_in(xml, directory):
 def channel_order(loaded):
     """The band names in the order of the rendered tensor's channels (specfilm may reorder them)."""
     if loaded._band_order is None:
-        bitmap = loaded.scene.sensors()[0].film().bitmap()
+        film = loaded.scene.sensors()[0].film()
+        try:
+            bitmap = film.bitmap()
+        except RuntimeError:      # no storage before the first render: allocate it (a render re-prepares)
+            film.prepare([])
+            bitmap = film.bitmap()
         loaded._band_order = list(bitmap.struct_().dtype().names)
     return loaded._band_order
 
