@@ -31,7 +31,8 @@ the display white (255, 255, 255) is Y = 1. Negative XYZ (Monte Carlo noise, out
 to 0. CIELAB uses the D65 white (CIE 1931 2°) for every kind, with no chromatic adaptation: the ΔE00 therefore
 measures the difference as seen by an observer adapted to D65 at that white level. ΔE00 is
 ``colour.delta_E(Lab_A, Lab_B, method="CIE 2000")`` (CIE 142-2001; Sharma, Wu & Dalal 2005). Its statistics
-are over all pixels: a background that is black in both images counts as ΔE00 = 0 and lowers mean and median.
+are over all pixels (a background that is black in both images counts as ΔE00 = 0 and lowers mean and median)
+and, under ``foreground``, over the pixels that are not black in both (Y > 0.1 % of the white), with their count.
 
 Band statistics
 ---------------
@@ -265,6 +266,9 @@ def compare_images(path_a, path_b):
                                         "99th percentile of Y of the brighter image -> Y = 100, "
                                         "same factor for both images"),
                       "scale": k})
+        # the same statistics over the foreground only: pixels not black in both images (Y > 0.1 % of white)
+        fg = (xa[..., 1] > 1e-3) | (xb[..., 1] > 1e-3)
+        stats["foreground"] = dict(delta_e_statistics(de[fg]) if fg.any() else {}, pixels=int(fg.sum()))
         result["delta_e00"] = stats
         arrays.update(xyz_a=xa, xyz_b=xb, delta_e=de)
     return result, arrays

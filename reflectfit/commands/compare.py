@@ -35,6 +35,10 @@ def run(args):
     if "delta_e00" in result:
         s = result["delta_e00"]
         print(f"ΔE00: mean {s['mean']:.4g}, median {s['median']:.4g}, 95th percentile {s['p95']:.4g}, "
-              f"max {s['max']:.4g}")
+              f"max {s['max']:.4g} (all pixels)")
+        f = s.get("foreground", {})
+        if f.get("pixels"):
+            print(f"ΔE00 over the {f['pixels']} foreground pixels: mean {f['mean']:.4g}, median {f['median']:.4g}, "
+                  f"95th percentile {f['p95']:.4g}, max {f['max']:.4g}")
     print("wrote " + ", ".join(str(p) for p in written))
     return 0
