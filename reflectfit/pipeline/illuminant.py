@@ -33,19 +33,22 @@ physically parameterised families and measured spectra the member that best expl
 Hold-out
     The spectra the project uses as *test* illuminants (:data:`HELD_OUT_TEST_SPECTRA`: CIE A, D50, D65, D75,
     FL1–FL12, HP1–HP5, LED-B1–LED-B5) are removed from the measured candidates by default, together with any
-    measured candidate within :data:`NEAR_DUPLICATE_DEG` of one of them (spectral angle 400–700 nm), so a
-    test never fits a spectrum to itself.  A, D50, D65 and D75 remain reachable through the continuous
+    measured candidate within :data:`NEAR_DUPLICATE_DEG` of one of them (spectral angle 400–700 nm; this
+    removes e.g. ``SA``, ``ID65``, ``Incandescent`` and TM-30 incandescent/halogen lamps; the TM-30 library's
+    own "CIE F1"–"CIE F12" copies are not shipped at all), so a test never fits a spectrum to itself.  A, D50, D65 and D75 remain reachable through the continuous
     ``planck`` and ``daylight`` families, which is the point of having them.  Pass ``exclude=()`` to use every
     measured spectrum (for real captures).
 
 Selection
     Each candidate is scaled by least squares; its score is a Bayesian information criterion
-    ``K r² / σ² + p ln K`` with ``r = ‖s − t·A e‖ / ‖s‖`` the relative residual, ``p`` the number of free
-    shape parameters and ``σ² = noise² + MODEL_ERROR²`` (:data:`MODEL_ERROR`: how well even the right family
-    can explain band values), so noisier data prefer simpler candidates.  The winner is then
-    refined by a low-order smooth multiplicative correction ``E = E0 · (1 + Σ_j a_j P_j(x))`` (Legendre
-    polynomials ``P_j`` of the wavelength mapped to −1..1, ridge-regularised) which corrects its colour
-    without adding spectral detail the bands cannot see.
+    ``K r² / σ² + p ln K + CHOICE_WEIGHT · ln m`` with ``r = ‖s − t·A e‖ / ‖s‖`` the relative residual,
+    ``p`` the number of free shape parameters (0 for a measured spectrum, 1 for Planck, daylight and a
+    mixture, 6 for the LED model), ``m`` the number of members of a discrete family (measured spectra, pairs)
+    and ``σ² = noise² + MODEL_ERROR²`` (:data:`MODEL_ERROR`: how well even the right family can explain band
+    values), so noisier data prefer simpler candidates.  The winner is then refined by a low-order smooth
+    multiplicative correction ``E = E0 · Σ_j a_j P_j(x)`` (Legendre polynomials ``P_j`` of the wavelength
+    mapped to −1..1, degree 3 by default, ridge-regularised) which corrects its colour without adding
+    spectral detail the bands cannot see.
 
 Also defined: :func:`illuminant_refinement_basis` (a linear basis around an estimate for later autodiff
 refinement), and the evaluation helpers :func:`spectral_angle_deg`, :func:`white_point_delta_e00`,
@@ -120,8 +123,8 @@ class IlluminantEstimate:
         ``"planck"``, ``"daylight"``, ``"led"``, ``"measured"`` or ``"mixture"``.
     parameters : dict
         Family parameters (``cct_K``; LED centres/widths in nm; ``name`` of a measured spectrum; ``names`` and
-        ``weights`` of a mixture) and the
-        smooth-correction coefficients ``correction``.
+        ``weights`` of a mixture, the weights applying to the peak-normalised spectra) and the smooth
+        correction's Legendre coefficients relative to the constant term, ``correction``.
     residual : float
         Relative band residual ``‖s − ∫E c‖ / ‖s‖`` of the returned spectrum (dimensionless).
     candidates : list of (str, float)
