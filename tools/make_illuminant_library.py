@@ -15,7 +15,8 @@ kernel, so that narrow lines keep their energy, held constant beyond 380/780 nm,
 
 Usage::
 
-    pip download luxpy==1.12 --no-deps -d /tmp/lux && cd /tmp/lux && unzip -q luxpy-1.12.0-py3-none-any.whl 'luxpy/data/*'
+    pip download luxpy==1.12 --no-deps -d /tmp/lux
+    (cd /tmp/lux && unzip -q luxpy-1.12.0-py3-none-any.whl 'luxpy/data/*')
     .venv/bin/python tools/make_illuminant_library.py /tmp/lux/luxpy/data/spds
 """
 

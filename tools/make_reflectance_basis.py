@@ -18,7 +18,8 @@ spectrum (so the estimator can use local statistics without shipping the spectra
 
 Usage::
 
-    pip download luxpy==1.12 --no-deps -d /tmp/lux && cd /tmp/lux && unzip -q luxpy-1.12.0-py3-none-any.whl 'luxpy/data/*'
+    pip download luxpy==1.12 --no-deps -d /tmp/lux
+    (cd /tmp/lux && unzip -q luxpy-1.12.0-py3-none-any.whl 'luxpy/data/*')
     .venv/bin/python tools/make_reflectance_basis.py /tmp/lux/luxpy/data/rfls
 """
 

@@ -35,8 +35,9 @@ Hold-out
     FL1–FL12, HP1–HP5, LED-B1–LED-B5) are removed from the measured candidates by default, together with any
     measured candidate within :data:`NEAR_DUPLICATE_DEG` of one of them (spectral angle 400–700 nm; this
     removes e.g. ``SA``, ``ID65``, ``Incandescent`` and TM-30 incandescent/halogen lamps; the TM-30 library's
-    own "CIE F1"–"CIE F12" copies are not shipped at all), so a test never fits a spectrum to itself.  A, D50, D65 and D75 remain reachable through the continuous
-    ``planck`` and ``daylight`` families, which is the point of having them.  Pass ``exclude=()`` to use every
+    own "CIE F1"–"CIE F12" copies are not shipped at all), so a test never fits a spectrum to itself.
+    A, D50, D65 and D75 remain reachable through the continuous ``planck`` and ``daylight`` families, which
+    is the point of having them.  Pass ``exclude=()`` to use every
     measured spectrum (for real captures).
 
 Selection

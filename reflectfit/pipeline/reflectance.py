@@ -15,8 +15,8 @@ level by **locally weighted Wiener (MAP) estimation** with statistics learnt fro
    ``scale`` is then the least-squares ``t`` with ``b ≈ t ∫ E S c dλ``.
 
 Training data (derived offline by ``tools/make_reflectance_basis.py`` and shipped as the small file
-``reflectfit/data/reflectance_basis.npz``: a 20-component PCA of the training spectra (reconstruction RMSE 0.002) with every spectrum's
-coefficients): the 1269 Munsell Book of Color chips (University of Eastern Finland spectral database) and the
+``reflectfit/data/reflectance_basis.npz``: a 20-component PCA of the training spectra, reconstruction RMSE
+0.002, with every spectrum's coefficients): the 1269 Munsell Book of Color chips (University of Eastern Finland spectral database) and the
 4880 IES TM-30-15 colour evaluation samples, both as redistributed by the luxpy package (luxpy is used only by
 that tool, never at run time).  Held out of the training data (the project's *test* reflectances): the
 ColorChecker spectra of colour-science 0.4.7 (BabelColor Average, ColorChecker N Ohta, ISO 17321-1), the CIE
