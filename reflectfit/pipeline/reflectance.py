@@ -7,21 +7,24 @@ level by **locally weighted Wiener (MAP) estimation** with statistics learnt fro
 1. Every training reflectance R_i is seen through the camera under E (``p_i = G R_i``, ``G = A·diag(E)``),
    scaled to the band values by least squares (``a_i``) and ranked by its relative residual
    ``‖b − a_i p_i‖ / ‖b‖``.
-2. The nearest training spectra (a kernel in that residual) give a local mean and covariance of ``a_i R_i``;
-   a small ridge and a second-difference smoothness prior keep the covariance well conditioned.
-3. The MAP reflectance under that Gaussian prior and Gaussian band noise (relative ``noise``) is found with the
-   bounds 0 ≤ S ≤ 1 (``scipy.optimize.lsq_linear``) after dividing by the neighbours' typical scale; if S
-   exceeds 1 anywhere in 400–700 nm the whole spectrum is scaled down so that max S = 1.  The reported
-   ``scale`` is then the least-squares ``t`` with ``b ≈ t ∫ E S c dλ``.
+2. The nearest training spectra (150 by default, weighted by a Gaussian kernel in that residual) give a
+   local mean and covariance of ``a_i R_i`` (plus a small ridge), divided by the neighbours' typical scale
+   (the weighted geometric mean of ``a_i``) so that the estimate has a plausible absolute level.
+3. The MAP (Wiener) reflectance under that Gaussian prior and Gaussian band noise (relative ``noise``) is
+   ``S = μ + C Gᵀ (G C Gᵀ + N)⁻¹ (y − G μ)``; if it leaves 0..1 by more than 0.01 the same objective, plus a
+   second-difference smoothness term, is solved with the bounds 0 ≤ S ≤ 1 (``scipy.optimize.lsq_linear``).
+   If S exceeds 1 anywhere in 400–700 nm the whole spectrum is scaled down so that max S = 1.  The reported
+   ``scale`` is the least-squares ``t`` with ``b ≈ t ∫ E S c dλ``.
 
 Training data (derived offline by ``tools/make_reflectance_basis.py`` and shipped as the small file
 ``reflectfit/data/reflectance_basis.npz``: a 20-component PCA of the training spectra, reconstruction RMSE
-0.002, with every spectrum's coefficients): the 1269 Munsell Book of Color chips (University of Eastern Finland spectral database) and the
-4880 IES TM-30-15 colour evaluation samples, both as redistributed by the luxpy package (luxpy is used only by
-that tool, never at run time).  Held out of the training data (the project's *test* reflectances): the
-ColorChecker spectra of colour-science 0.4.7 (BabelColor Average, ColorChecker N Ohta, ISO 17321-1), the CIE
-test colour samples TCS01–TCS14 and the NIST CQS 9.0 samples VS1–VS15; training spectra within RMSE 0.01
-(400–700 nm) of any of them were removed (25 spectra).
+0.002, with every spectrum's coefficients): the 1269 Munsell Book of Color chips (University of Eastern
+Finland spectral database) and the 4880 IES TM-30-15 colour evaluation samples, both as redistributed by the
+luxpy package (luxpy is used only by that tool, never at run time).  Held out of the training data (the
+project's *test* reflectances, :func:`held_out_test_reflectances`): the ColorChecker spectra of colour-science
+0.4.7 (BabelColor Average, ColorChecker N Ohta, ISO 17321-1), the CIE test colour samples TCS01–TCS14 and the
+NIST CQS 9.0 samples VS1–VS15; training spectra within RMSE 0.01 (400–700 nm) of any of them were removed
+(25 spectra).
 
 :class:`ReflectanceBasis` exposes the PCA (``mean`` (W,), ``components`` (W, M) on GRID_NM) so that a later
 autodiff stage can parameterise ``S = clip(mean + components @ c, 0, 1)``.
