@@ -44,3 +44,18 @@ def write_png(path, rgb8):
 
     with atomic_path(path) as tmp:
         mpimg.imsave(tmp, rgb8, format="png")
+
+
+def band_to_xyz_matrix(camera):
+    """The 3 × K matrix M that best maps band values to CIE XYZ, M c(λ) ≈ (x̄, ȳ, z̄)(λ) in least squares over
+    the camera's wavelengths (a Luther–Ives fit). Used only to *display* a multi-band capture in colour."""
+    from .sensors import xyz_camera
+
+    cmf = xyz_camera()
+    target = np.array([np.interp(camera.wavelengths_nm, cmf.wavelengths_nm, c, left=0, right=0)
+                       for c in cmf.sensitivities])
+    M, *_ = np.linalg.lstsq(camera.sensitivities.T, target.T, rcond=None)
+    return M.T
+
+
+__all__.append("band_to_xyz_matrix")

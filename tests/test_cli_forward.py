@@ -159,8 +159,15 @@ def test_bad_illuminant_and_output(tmp_path, small_sphere):
 def test_demo_runs(tmp_path):
     r = run_cli("demo", "--out", tmp_path / "demo", "--fast", timeout=900)
     assert r.returncode == 0, r.stderr
-    assert (tmp_path / "demo" / "capture.exr").is_file()
-    assert "capture" in r.stdout
+    d = tmp_path / "demo"
+    for f in ("capture.exr", "true_params.json", "estimate/params.json", "estimate/report.md", "demo_story.png",
+              "truth_A.png", "estimate_FL11.png"):
+        assert (d / f).is_file(), f
+    assert "capture" in r.stdout and "demo_story.png" in r.stdout
+    # the printed table: γ estimated within 2 % even in the fast mode (noisy capture, 64 spp)
+    line = next(ln for ln in r.stdout.splitlines() if ln.strip().startswith("gamma (rad)"))
+    true, est = float(line.split()[2]), float(line.split()[3])
+    assert abs(est - true) / true < 0.02, line
 
 
 def test_camera_beyond_mitsuba_range_is_clipped_with_warning(tmp_path, small_sphere):
