@@ -63,9 +63,17 @@ class Progress:
         line = (f"\rreflectfit estimate [{i + 1}/{len(STAGES)}] {stage:<9} [{'#' * filled}{'.' * (width - filled)}]"
                 f" {message[:40]:<40}")
         self.stream.write(line)
+        self._open = True
         if stage == STAGES[-1] and fraction >= 1.0:
-            self.stream.write("\n")
+            self.close()
         self.stream.flush()
+
+    def close(self):
+        """End the progress line (so that what is printed next starts on a line of its own)."""
+        if self.enabled and getattr(self, "_open", False):
+            self.stream.write("\n")
+            self.stream.flush()
+        self._open = False
 
 
 @dataclass
@@ -210,6 +218,22 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, progress=N
     -------
     EstimateResult
     """
+    if progress is None:
+        progress = Progress()
+    elif progress is False:
+        progress = None
+    try:
+        return _estimate(captures, scenes, camera, saturation=saturation, mask=mask, progress=progress,
+                         subsamples=subsamples, refine_iterations=refine_iterations, refine_spp=refine_spp,
+                         seed=seed, capture_names=capture_names, illuminant_exclude=illuminant_exclude)
+    finally:
+        if hasattr(progress, "close"):
+            progress.close()
+
+
+def _estimate(captures, scenes, camera, *, saturation, mask, progress, subsamples, refine_iterations, refine_spp,
+              seed, capture_names, illuminant_exclude):
+    """The body of :func:`estimate` (``progress`` already resolved to a callable or ``None``)."""
     from ..scene import LoadedScene, load_scene
     from . import refine as refine_mod
     from .geometric import ModelWeights, fit_geometric
@@ -217,11 +241,6 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, progress=N
     from .illuminant import estimate_illuminant
     from .reflectance import estimate_reflectance
     from .regions import base_regions, detect_saturation, mark_highlights
-
-    if progress is None:
-        progress = Progress()
-    elif progress is False:
-        progress = None
 
     def report(stage, frac, msg=""):
         if progress:
@@ -265,7 +284,13 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, progress=N
     # 3. regions --------------------------------------------------------------------------------------------
     t0 = time.perf_counter()
     report("regions", 0.0)
-    masks = mask if isinstance(mask, (list, tuple)) else [mask] * len(captures)
+    masks = list(mask) if isinstance(mask, (list, tuple)) else [mask] * len(captures)
+    if len(masks) != len(captures):
+        raise InputError(f"{len(masks)} masks for {len(captures)} captures")
+    for name, m, s in zip(names, masks, loaded):
+        if m is not None and np.shape(m) != (s.height, s.width):
+            raise InputError(f"{name}: the mask is {np.shape(m)[1]}×{np.shape(m)[0]} pixels but the scene's "
+                             f"film is {s.width}×{s.height}")
     if saturation is None:
         guesses = [detect_saturation(c) for c in captures]
         guesses = [g for g in guesses if g is not None]

@@ -4,8 +4,9 @@ Defines :class:`PixelGeometry` and :func:`pixel_geometry`.
 
 For every pixel of the film, ``s × s`` stratified sub-pixel positions (``s = 1``: the pixel centre) are turned
 into camera rays with ``sensor.sample_ray`` and intersected with the scene. A pixel belongs to the object when
-*every* sub-sample's first hit is the shape whose BSDF has ``id="object"`` (SPEC §3); pixels the object only
-partly covers mix object and background under the box filter and are left out. For each sub-sample and each
+*every* sub-sample's first hit — and that of an (s+1) × (s+1) grid reaching the pixel's borders — is the shape
+whose BSDF has ``id="object"`` (SPEC §3); pixels the object only partly covers mix object and background under
+the box filter and are left out. For each sub-sample and each
 point light the module records the surface point, the shading normal, the unit view and light directions (world
 and local shading frame), the distance to the light and whether the light is visible (a shadow ray).
 
@@ -177,16 +178,25 @@ def pixel_geometry(loaded, *, subsamples=3):
                          "the object")
     sensor = loaded.scene.sensors()[0]
     obj = loaded.object_shape
-    offsets = _subpixel_offsets(s)                                   # (S, 2)
     ys, xs = np.mgrid[0:height, 0:width]
-    px = (xs.ravel()[:, None] + offsets[None, :, 0]) / width         # (P, S)
-    py = (ys.ravel()[:, None] + offsets[None, :, 1]) / height
-    pos = mi.Point2f(px.ravel().astype(np.float32), py.ravel().astype(np.float32))
-    ray, _ = sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))
-    si = loaded.scene.ray_intersect(ray)
-    hit = np.array(si.is_valid() & (si.shape == mi.ShapePtr(obj)), dtype=bool).reshape(-1, s * s)
-    full = hit.all(axis=1)
-    partial = hit.any(axis=1) & ~full
+
+    def cast(offsets):
+        px = (xs.ravel()[:, None] + offsets[None, :, 0]) / width     # (P, S)
+        py = (ys.ravel()[:, None] + offsets[None, :, 1]) / height
+        pos = mi.Point2f(px.ravel().astype(np.float32), py.ravel().astype(np.float32))
+        ray, _ = sensor.sample_ray(0.0, 0.5, pos, mi.Point2f(0.5, 0.5))
+        si = loaded.scene.ray_intersect(ray)
+        hit = np.array(si.is_valid() & (si.shape == mi.ShapePtr(obj)), dtype=bool).reshape(-1, offsets.shape[0])
+        return ray, si, hit
+
+    # coverage: a (s+1) × (s+1) grid reaching the pixel's borders, so that a silhouette crossing the outer part
+    # of a pixel is seen; the weights use the stratified cell centres
+    border = np.linspace(0.002, 0.998, s + 1)
+    bx, by = np.meshgrid(border, border)
+    _, _, edge_hit = cast(np.stack([bx.ravel(), by.ravel()], axis=1))
+    ray, si, hit = cast(_subpixel_offsets(s))
+    full = hit.all(axis=1) & edge_hit.all(axis=1)
+    partial = (hit.any(axis=1) | edge_hit.any(axis=1)) & ~full
     object_mask = full.reshape(height, width)
     if not full.any():
         raise InputError(f"{loaded.path}: the object (BSDF id=\"object\") covers no whole pixel of the "

@@ -7,9 +7,12 @@ Defines :class:`Regions`, :func:`base_regions`, :func:`mark_highlights`, :func:`
   (never fitted: they mix object and background under the box filter).
 * ``background``: every other pixel.
 * ``shadowed``: object pixels that no point light reaches (occluded or behind the surface at every sub-sample).
+* ``shadow_edge``: object pixels on the edge of a cast shadow (an occluder's, not the terminator's: sub-samples
+  disagree about an occluded light while it is above the surface at all of them); never fitted, since a few
+  sub-samples place a sharp shadow edge inside the pixel only roughly.
 * ``saturated``: pixels with a value ≥ the saturation level in *any* band (never fitted, SPEC §4).
 * ``excluded``: pixels the user's mask removes (mask value 0).
-* ``fitted``: object ∧ ¬shadowed ∧ ¬saturated ∧ ¬excluded.
+* ``fitted``: object ∧ ¬shadowed ∧ ¬shadow_edge ∧ ¬saturated ∧ ¬excluded.
 * ``highlight`` / ``matte``: fitted pixels where the fitted interface (specular) term is / is not significant
   (filled in after the geometric fit by :func:`mark_highlights`).
 """
@@ -34,6 +37,7 @@ class Regions:
     saturated: np.ndarray
     excluded: np.ndarray
     fitted: np.ndarray
+    shadow_edge: np.ndarray = None
     highlight: np.ndarray = None
     matte: np.ndarray = None
     saturation: float = None
@@ -45,8 +49,8 @@ class Regions:
     def counts(self):
         """Number of pixels in each region, dict."""
         out = {}
-        for name in ("object", "edge", "background", "shadowed", "saturated", "excluded", "fitted", "highlight",
-                     "matte"):
+        for name in ("object", "edge", "background", "shadowed", "shadow_edge", "saturated", "excluded", "fitted",
+                     "highlight", "matte"):
             m = getattr(self, name)
             if m is not None:
                 out[name] = int(np.count_nonzero(m))
@@ -141,15 +145,21 @@ def base_regions(geometry, capture, *, saturation=None, mask=None):
     lit = np.zeros((H, W), bool)
     lit[geometry.pixels[:, 0], geometry.pixels[:, 1]] = geometry.lit_fraction() > 0
     shadowed = obj & ~lit
+    # cast-shadow edges: some sub-samples see a light that others do not, although it is above the surface at all
+    above = (geometry.cos_theta_i() > 0).all(axis=1)                  # (N, L)
+    v = geometry.visible
+    mixed = ((v.any(axis=1) & ~v.all(axis=1)) & above).any(axis=1)
+    shadow_edge = np.zeros((H, W), bool)
+    shadow_edge[geometry.pixels[:, 0], geometry.pixels[:, 1]] = mixed
     if saturation is not None:
         # float32 captures written at the saturation level may round a hair below it: relative tolerance 1e-5
         saturated = np.any(capture >= float(saturation) * (1.0 - 1e-5), axis=-1)
     else:
         saturated = np.zeros((H, W), bool)
     excluded = np.zeros((H, W), bool) if mask is None else ~np.asarray(mask, bool)
-    fitted = obj & ~shadowed & ~saturated & ~excluded
+    fitted = obj & ~shadowed & ~shadow_edge & ~saturated & ~excluded
     return Regions(object=obj, edge=edge, background=~obj & ~edge, shadowed=shadowed, saturated=saturated,
-                   excluded=excluded, fitted=fitted, saturation=saturation)
+                   excluded=excluded, fitted=fitted, shadow_edge=shadow_edge, saturation=saturation)
 
 
 def mark_highlights(regions, geometry, rows, highlight_rows):
