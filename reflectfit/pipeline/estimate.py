@@ -393,7 +393,8 @@ def _estimate(captures, scenes, camera, *, saturation, mask, progress, subsample
     spp = refine_mod.DEFAULT_SPP if refine_spp is None else int(refine_spp)
     report("refine", 0.0, "rendering")
     ref = refine_mod.refine(loaded, captures, [r.fitted for r in regions], camera, classical,
-                            fit_n=determined["n"], iterations=iters, spp=spp, seed=seed,
+                            fit_n=determined["n"], hold=[k for k in ("beta", "gamma") if not determined[k]],
+                            iterations=iters, spp=spp, seed=seed,
                             progress=lambda f, m: report("refine", f, m))
     final = ref.params
     final.extra = dict(classical.extra)

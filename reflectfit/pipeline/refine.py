@@ -182,12 +182,13 @@ class _SceneTarget:
 class _Parameterisation:
     """θ ↔ model parameters (see the module docstring)."""
 
-    def __init__(self, params0, *, fit_n, n_components=REFLECTANCE_COMPONENTS):
+    def __init__(self, params0, *, fit_n, hold=(), n_components=REFLECTANCE_COMPONENTS):
         from .illuminant import illuminant_refinement_basis
         from .reflectance import load_reflectance_basis
 
         self.params0 = params0
         self.fit_n = bool(fit_n) and not isinstance(params0.n, Spectrum)
+        self.hold = {f"log_{k}" for k in hold if k in ("alpha", "beta", "gamma")}
         self.S0 = params0.reflectance(GRID_NM)
         basis = load_reflectance_basis()
         self.P = basis.components[:, :n_components]                 # (W, M)
@@ -201,16 +202,22 @@ class _Parameterisation:
                  "log_gamma": math.log(p.gamma), "dc": np.zeros(self.M), "a": np.zeros(self.J - 1)}
         if self.fit_n:
             theta["n"] = float(p.n)
+        self.held_values = {k: theta.pop(k) for k in list(theta) if k in self.hold}
         return theta
+
+    def _scalar(self, opt, key):
+        import mitsuba as mi
+
+        return opt[key] if key not in self.hold else mi.Float(self.held_values[key])
 
     def dr_values(self, opt):
         """(α, β, γ, n, S, E) as Dr.Jit expressions of the optimiser's variables."""
         import drjit as dr
         import mitsuba as mi
 
-        alpha = dr.exp(opt["log_alpha"])
-        beta = dr.exp(opt["log_beta"])
-        gamma = dr.exp(opt["log_gamma"])
+        alpha = dr.exp(self._scalar(opt, "log_alpha"))
+        beta = dr.exp(self._scalar(opt, "log_beta"))
+        gamma = dr.exp(self._scalar(opt, "log_gamma"))
         n = opt["n"] if self.fit_n else None
         S = mi.Float(self.S0.astype(np.float32))
         for j in range(self.M):
@@ -230,6 +237,7 @@ class _Parameterisation:
     def to_params(self, theta):
         """ModelParams from numpy θ."""
         p = self.params0
+        theta = dict(theta, **self.held_values)
         S = np.clip(self.S0 + self.P @ np.asarray(theta["dc"]), 0.0, 1.0)
         E = np.maximum(self.Q @ np.concatenate([[1.0], np.asarray(theta["a"])]), 0.0)
         return ModelParams(alpha=math.exp(theta["log_alpha"]), beta=math.exp(theta["log_beta"]),
@@ -260,7 +268,7 @@ def render_loss(targets, params, *, spp, seed):
     return total
 
 
-def refine(scenes, captures, fitted_masks, camera, params0, *, fit_n=False, iterations=DEFAULT_ITERATIONS,
+def refine(scenes, captures, fitted_masks, camera, params0, *, fit_n=False, hold=(), iterations=DEFAULT_ITERATIONS,
            spp=DEFAULT_SPP, check_spp=None, seed=1, progress=None):
     """Refine α, β, γ, (n,) S and E together by differentiable rendering (see the module docstring).
 
@@ -277,6 +285,8 @@ def refine(scenes, captures, fitted_masks, camera, params0, *, fit_n=False, iter
         Starting point (the classical estimate).
     fit_n : bool
         Refine n (only when the data determine it).
+    hold : iterable of str
+        Of ``"alpha"``, ``"beta"``, ``"gamma"``: held at ``params0``'s values (those the data do not determine).
     iterations : int
         Adam iterations (0: only the check).
     spp : int
@@ -296,7 +306,7 @@ def refine(scenes, captures, fitted_masks, camera, params0, *, fit_n=False, iter
     import mitsuba as mi
 
     targets = [_SceneTarget(p, camera, params0, c, m) for p, c, m in zip(scenes, captures, fitted_masks)]
-    param = _Parameterisation(params0, fit_n=fit_n)
+    param = _Parameterisation(params0, fit_n=fit_n, hold=hold)
     theta0 = param.initial()
     check_spp = int(check_spp or max(64, 8 * spp))
     check_seed = 7919 * (seed + 1)
