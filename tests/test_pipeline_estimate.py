@@ -218,9 +218,25 @@ def test_two_captures_with_moved_light_determine_n(tmp_path, camera):
     assert p.gamma == pytest.approx(truth.gamma, rel=0.01)
     assert r.geometric.theta_q_span_deg > 20
     assert max(rerender_error(r, truth, c) for c in range(2)) <= 0.01
-    # the first capture alone cannot tell n
+    # the first capture alone cannot tell n, and says so
     r1 = estimate(imgs[:1], [str(paths[0])], camera, progress=False, refine_iterations=0)
-    assert not r1.params.determined["n"]
+    assert not r1.params.determined["n"] and r1.params.n == 1.5
+    assert any("n is not determined" in w for w in r1.warnings)
+
+
+def test_one_capture_with_two_lights_determines_n(tmp_path, camera):
+    """n's determinacy comes from the θQ span of the highlights, not from the number of captures: one capture
+    of the sphere lit by two lights (highlights at θQ ≈ 15° and ≈ 50°) fixes it too."""
+    truth = truth_params("yellow", "D65", n=1.6)
+    second = (f'<emitter type="point"><point name="position" x="{L3[0]}" y="{L3[1]}" z="{L3[2]}"/>'
+              f'{spectrum_xml("intensity", truth.illuminant)}</emitter>')
+    path = scene_file(tmp_path / "two_lights.xml", illum=truth.illuminant, extra=second)
+    r = estimate([capture(path, camera, truth)], [str(path)], camera, progress=False, refine_iterations=0)
+    assert r.geometry[0].num_lights == 2
+    # the direct integrator samples one of the two lights per ray, which doubles the truth's Monte Carlo noise
+    # against one light per capture: 0.04 (measured over three seeds: errors 0.012–0.029, stderr ≈ 0.015)
+    assert r.params.determined["n"] and r.params.n == pytest.approx(truth.n, abs=0.04)
+    assert abs(r.params.n - truth.n) < 3 * r.params.stderr["n"]
 
 
 def test_two_noisy_captures_determine_n(tmp_path, camera):

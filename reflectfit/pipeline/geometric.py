@@ -19,16 +19,20 @@ n a number F does not depend on λ and sits in B_p.
 
 For fixed (γ, n) the 2K unknowns (x, y) are a linear least-squares problem with the same two-column matrix
 [A B] for every band; it is projected out (Golub & Pereyra's variable projection) and only γ — and n, when
-several captures with different light or view positions are fitted together — is optimised, by
+the highlights span enough θQ (several captures with different light or view positions) — is optimised, by
 ``scipy.optimize.least_squares`` on the projected residual after a coarse grid search on γ. Standard errors
-come from the full Jacobian (γ, n, x, y) at the optimum: Cov = σ̂² (JᵀJ)⁻¹, σ̂² = ‖r‖² / (rows − columns).
+come from the full Jacobian J of (γ, n, x, y) at the optimum, with the heteroscedasticity-consistent
+("sandwich") covariance Cov = (JᵀJ)⁻¹ Jᵀ diag(r²) J (JᵀJ)⁻¹ · rows/(rows − columns) (White 1980, HC1), which
+reduces to σ̂² (JᵀJ)⁻¹ for uniform noise but stays right when the noise grows with the signal (photon noise,
+Monte Carlo noise of a render), as it does most in the highlight.
 
 Determinacy (SPEC §3)
 ---------------------
-* n from one capture: the highlight spans a narrow range of θQ over which F hardly changes, so only β·F is
-  seen; n is held at the assumed value (the scene file's, default 1.5) and reported ``determined: false``.
-  With several captures n is fitted, and still reported undetermined (and reset to the assumed value) when the
-  highlight pixels' θQ span is below :data:`MIN_THETA_Q_SPAN_DEG` or its standard error exceeds
+* n: γ is first fitted with n at the assumed value (the scene file's, default 1.5). When the highlight pixels
+  span less than :data:`MIN_THETA_Q_SPAN_DEG` of θQ — one capture of a single light, where F hardly changes
+  over the highlight and only β·F is seen — n stays at that value and is reported ``determined: false``.
+  Otherwise (typically several captures with the light moved) γ and n are fitted together, and n is still
+  reported undetermined (and kept at the assumed value) when its standard error exceeds
   :data:`MAX_N_STDERR`.
 * γ and β: undetermined when no highlight is visible — the fitted interface signal nowhere exceeds
   :data:`HIGHLIGHT_SNR` times the residual noise at a minimum of :data:`MIN_HIGHLIGHT_PIXELS` pixels; γ is
@@ -39,6 +43,8 @@ References
 Tanaka, N. & Tominaga, S., "Estimation of a 3D Spectral Reflection Model for Color Image Rendering", eq. (1).
 Golub, G. & Pereyra, V. (1973), "The differentiation of pseudo-inverses and nonlinear least squares problems
 whose variables separate", SIAM J. Numer. Anal. 10(2), 413–432.
+White, H. (1980), "A heteroskedasticity-consistent covariance matrix estimator and a direct test for
+heteroskedasticity", Econometrica 48(4), 817–838.
 """
 
 import math
@@ -139,7 +145,7 @@ class GeometricFit:
     x, y : arrays of shape (K,)
         Band values x_k = α ∫E S c_k dλ and y_k = β ∫E c_k dλ (capture units × scene units²).
     cov : array of shape (P, P)
-        Covariance of (γ, [n,] x, y) from σ̂² (JᵀJ)⁻¹.
+        Covariance of (γ, [n,] x, y) (sandwich estimator, see the module docstring).
     stderr_gamma, stderr_n : float
         Standard errors (n: NaN when it was not fitted).
     sigma : float
@@ -210,7 +216,8 @@ def fit_geometric(weights, values, *, gamma0=0.1, n0=1.5, fit_n=None, progress=N
     n0 : float
         Assumed n (used when n is not fitted).
     fit_n : bool, optional
-        Fit n; default: when there is more than one capture.
+        ``None`` (default): fit n too when the highlight pixels span at least :data:`MIN_THETA_Q_SPAN_DEG` of
+        θQ (typically several captures with the light moved); ``True``: always try; ``False``: never.
     progress : callable, optional
         ``progress(fraction, message)``.
 
@@ -220,53 +227,56 @@ def fit_geometric(weights, values, *, gamma0=0.1, n0=1.5, fit_n=None, progress=N
     """
     from scipy.optimize import least_squares
 
-    C = len(weights)
-    fit_n = (C > 1) if fit_n is None else bool(fit_n)
     Y = np.concatenate([np.asarray(v, float) for v in values], axis=0)
     A = np.concatenate([w.body() for w in weights])
     scale = max(float(np.sqrt(np.mean(Y ** 2))), 1e-30)
     history = []
+    ls_options = dict(diff_step=1e-4, xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=80)
 
     def interface(gamma, n):
         return np.concatenate([w.interface(gamma, n) for w in weights])
 
     def projected(theta):
+        """Residual of the linear (x, y) fit at θ = (log γ,) or (log γ, n), normalised by the data's RMS."""
         gamma = math.exp(theta[0])
-        n = theta[1] if fit_n else n0
+        n = theta[1] if len(theta) > 1 else n0
         _, _, r = _solve_linear(A, interface(gamma, n), Y)
         history.append(float(np.mean(r ** 2)))
         return r.ravel() / scale
 
-    # coarse grid on log γ (the projected residual has local minima when γ is far off)
+    # 1. γ alone at the assumed n: a coarse grid on log γ (the projected residual has local minima far from
+    #    the optimum), then least squares
     grid = np.exp(np.linspace(math.log(GAMMA_BOUNDS_RAD[0] * 2), math.log(GAMMA_BOUNDS_RAD[1] * 0.8), 28))
-    costs = [float(np.sum(projected(np.array([math.log(g), n0])) ** 2)) for g in grid]
-    j = int(np.argmin(costs))
+    costs = [float(np.sum(projected([math.log(g)]) ** 2)) for g in grid]
+    log_lo, log_hi = math.log(GAMMA_BOUNDS_RAD[0]), math.log(GAMMA_BOUNDS_RAD[1])
     if progress:
         progress(0.3, "γ grid")
-    lo = [math.log(GAMMA_BOUNDS_RAD[0])] + ([N_BOUNDS[0]] if fit_n else [])
-    hi = [math.log(GAMMA_BOUNDS_RAD[1])] + ([N_BOUNDS[1]] if fit_n else [])
-    start = [math.log(grid[j])]
-    if fit_n:
-        # coarse grid on n at the best γ, then the joint least squares from the best node
-        n_grid = np.arange(N_BOUNDS[0] + 0.15, 2.6, 0.1)
-        n_costs = [float(np.sum(projected(np.array([start[0], nn])) ** 2)) for nn in n_grid]
-        start.append(float(n_grid[int(np.argmin(n_costs))]))
-    res = least_squares(projected, start, bounds=(lo, hi), x_scale=[0.1] * len(start), diff_step=1e-4,
-                        xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=80)
-    if progress:
-        progress(0.8, "γ, n least squares")
+    res = least_squares(projected, [math.log(grid[int(np.argmin(costs))])], bounds=([log_lo], [log_hi]),
+                        x_scale=[0.1], **ls_options)
     gamma = math.exp(res.x[0])
-    n = float(res.x[1]) if fit_n else float(n0)
-    fit = _finish(weights, A, Y, gamma, n, fit_n, gamma0=gamma0, n0=n0)
-    if fit_n and not fit.determined["n"]:
-        # n cannot be told from β·F here: hold it at the assumed value and refit γ alone
-        fit_n = False
-        res = least_squares(projected, [math.log(gamma)], bounds=([lo[0]], [hi[0]]), x_scale=[0.1],
-                            diff_step=1e-4, xtol=1e-10, ftol=1e-12, gtol=1e-12, max_nfev=60)
-        gamma = math.exp(res.x[0])
-        reason = fit.warnings[:]
-        fit = _finish(weights, A, Y, gamma, float(n0), False, gamma0=gamma0, n0=n0)
-        fit.warnings = reason + fit.warnings
+    fit = _finish(weights, A, Y, gamma, float(n0), False, gamma0=gamma0, n0=n0)
+    if progress:
+        progress(0.6, "γ least squares")
+
+    # 2. n as well, when the highlight spans enough θQ for F(θQ; n) to change shape (or when asked)
+    try_n = fit_n is not False and fit.determined["gamma"] and (
+        fit_n is True or fit.theta_q_span_deg >= MIN_THETA_Q_SPAN_DEG)
+    if try_n:
+        n_grid = np.arange(N_BOUNDS[0] + 0.15, 2.6, 0.1)
+        n_costs = [float(np.sum(projected([res.x[0], nn]) ** 2)) for nn in n_grid]
+        start = [res.x[0], float(n_grid[int(np.argmin(n_costs))])]
+        res2 = least_squares(projected, start, bounds=([log_lo, N_BOUNDS[0]], [log_hi, N_BOUNDS[1]]),
+                             x_scale=[0.1, 0.1], **ls_options)
+        fit2 = _finish(weights, A, Y, math.exp(res2.x[0]), float(res2.x[1]), True, gamma0=gamma0, n0=n0)
+        if fit2.determined["n"]:
+            fit = fit2
+        else:
+            fit.warnings += fit2.warnings
+    elif fit.determined["gamma"]:
+        fit.warnings.append(f"n is not determined: the highlight spans only {fit.theta_q_span_deg:.1f}° of θQ "
+                            f"(< {MIN_THETA_Q_SPAN_DEG:g}°), so only β·F is seen; n = {n0:g} assumed")
+    if progress:
+        progress(0.9, "γ, n least squares")
     fit.history = history
     return fit
 
@@ -295,8 +305,13 @@ def _finish(weights, A, Y, gamma, n, fit_n, *, gamma0, n0):
     J = np.stack(cols, axis=1)
     dof = max(J.shape[0] - J.shape[1], 1)
     sigma2 = float(np.sum(r ** 2) / dof)
-    JtJ = J.T @ J
-    cov = sigma2 * np.linalg.pinv(JtJ, rcond=1e-12)
+    JtJ_inv = np.linalg.pinv(J.T @ J, rcond=1e-12)
+    # heteroscedasticity-consistent ("sandwich", HC1) covariance: the noise is far from uniform — photon and
+    # Monte Carlo noise grow with the signal, most in the highlight that fixes γ and n — so σ̂² (JᵀJ)⁻¹ with
+    # one pooled σ̂ would understate the standard errors of γ and n
+    e2 = r.ravel() ** 2
+    meat = (J * e2[:, None]).T @ J
+    cov = JtJ_inv @ meat @ JtJ_inv * (J.shape[0] / dof)
     se_gamma = float(math.sqrt(max(cov[0, 0], 0.0)))
     se_n = float(math.sqrt(max(cov[1, 1], 0.0))) if fit_n else math.nan
     sigma = math.sqrt(sigma2)
