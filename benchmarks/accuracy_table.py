@@ -102,13 +102,13 @@ def metrics(result, truth, truth_scenes, camera, defaults, spp=1024, seed=4242):
         m = reg.fitted
         rer.append(float(np.sqrt(np.mean((ie[m] - it[m]) ** 2)) / np.sqrt(np.mean(it[m] ** 2))))
     return {
-        "gamma_err": abs(p.gamma - truth.gamma) / truth.gamma,
+        "gamma_err": abs(p.gamma - truth.gamma) / truth.gamma if p.determined.get("gamma") else math.nan,
         "n_err": abs(p.n - truth.n) if p.determined.get("n") else math.nan,
         "S_rmse": float(np.sqrt(np.mean((k * S_e - S_t) ** 2))),
         "aS_err": float(np.sqrt(np.mean((aS_e - aS_t) ** 2)) / np.sqrt(np.mean(aS_t ** 2))),
         "E_angle": math.degrees(math.acos(min(1.0, cosang))),
         "rerender": max(rer),
-        "beta_err": abs(p.beta - truth.beta) / truth.beta,
+        "beta_err": abs(p.beta - truth.beta) / truth.beta if truth.beta > 0 else math.nan,
     }
 
 
@@ -135,7 +135,7 @@ def run_case(case, camera, tmpdir):
             b = float(body.max())
             sat = b + case["clip"] * (float(img.max()) - b)
         if case.get("noise"):
-            sat = sat or 1.2 * float(img.max())
+            sat = sat or 1.2 * float(img.max())      # with clip: the sensor saturates at the clip level
             img = apply_sensor_noise(img, saturation=sat, full_well_e=5000, read_noise_e=4, seed=100 + i)
         elif sat is not None:
             img = np.minimum(img, sat)
@@ -171,6 +171,9 @@ def cases(quick=False):
              n=1.6),
         dict(id="sph-yellow-D65-2lights-n1.6-noise", scene="sphere.xml", patch="yellow", illum="D65",
              lights=[L1, L3], n=1.6, noise=True),
+        dict(id="sph-purplishblue-D65-clipped-noise", scene="sphere.xml", patch="purplish blue", illum="D65",
+             lights=[L1], clip=0.15, noise=True),
+        dict(id="sph-foliage-D50-matte", scene="sphere.xml", patch="foliage", illum="D50", lights=[L1], beta=0.0),
         dict(id="cyl-orange-D50", scene="cylinder.xml", patch="orange", illum="D50", lights=[(-3, 1.5, 5)]),
         dict(id="cyl-purple-A-noise", scene="cylinder.xml", patch="purple", illum="A", lights=[(2, 2, 5)],
              noise=True),

@@ -2,7 +2,7 @@
 
 The capture is rendered from known parameters (256 spp) with sensor noise (full well 5000 e⁻, read 4 e⁻);
 then :func:`reflectfit.pipeline.estimate.estimate` runs with its defaults (3×3 sub-pixel rays, the geometric
-fit, the spectral estimates, 40 Adam iterations at 8 spp) and :func:`reflectfit.pipeline.report.write_outputs`
+fit, the spectral estimates, 80 Adam iterations at 8 spp) and :func:`reflectfit.pipeline.report.write_outputs`
 writes the outputs. The first Dr.Jit kernels of a process are compiled on first use; ``--repeat 2`` runs the
 estimate twice and reports both (the second is the warm number).
 

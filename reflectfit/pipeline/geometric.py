@@ -26,6 +26,11 @@ come from the full Jacobian J of (γ, n, x, y) at the optimum, with the heterosc
 reduces to σ̂² (JᵀJ)⁻¹ for uniform noise but stays right when the noise grows with the signal (photon noise,
 Monte Carlo noise of a render), as it does most in the highlight.
 
+Limits: the weights hold direct illumination from the point lights only. Interreflections (a concave object
+rendered with the ``path`` integrator, e.g. ``scenes/vase.xml``) are not in them and bias this estimate
+(measured on the vase: γ −13 %); the autodiff refinement (:mod:`.refine`), which renders the scene with its own
+integrator, removes most of that bias.
+
 Determinacy (SPEC §3)
 ---------------------
 * n: γ is first fitted with n at the assumed value (the scene file's, default 1.5). When the highlight pixels

@@ -51,7 +51,7 @@ from ..spectra import GRID_NM, Spectrum
 __all__ = ["RefineResult", "refine", "render_loss", "reload_with_params", "DEFAULT_ITERATIONS", "DEFAULT_SPP", "REFLECTANCE_COMPONENTS",
            "COEFFICIENT_RIDGE"]
 
-DEFAULT_ITERATIONS = 40
+DEFAULT_ITERATIONS = 80
 DEFAULT_SPP = 8
 #: Principal components of the reflectance basis refined.
 REFLECTANCE_COMPONENTS = 6
