@@ -256,6 +256,7 @@ def test_matte_object_leaves_gamma_undetermined(tmp_path, camera):
     p = r.params
     assert not p.determined["gamma"] and not p.determined["beta"]
     assert p.gamma == pytest.approx(0.15)           # the scene file's value, as assumed
+    assert p.beta == 0.0 and math.isnan(p.stderr["beta"])
     assert any("no highlight" in w for w in r.warnings)
     assert shape_rmse(p.reflectance, truth.reflectance) <= 0.03
     assert rerender_error(r, truth) <= 0.01

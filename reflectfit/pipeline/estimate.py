@@ -350,16 +350,16 @@ def _estimate(captures, scenes, camera, *, saturation, mask, progress, subsample
     else:
         # no highlight: the illuminant's colour is not seen; the scene file's intensity is assumed
         E = _scene_illuminant(loaded[0])
-        beta = float(np.linalg.norm(y) / max(np.linalg.norm(camera.band_values(GRID_NM, E(GRID_NM))), 1e-300))
+        beta = 0.0
         warnings.append("the illuminant's spectrum is not determined (no highlight): the scene file's point-emitter "
-                        "intensity is assumed")
+                        "intensity (as a constant of its luminance) is assumed, and β = 0")
     report("spectra", 0.5, "reflectance")
     cov_x = fit.cov_block("x")
     rel_x = np.sqrt(np.maximum(np.diag(cov_x), 0.0)) / np.maximum(x, 1e-300)
     refl = estimate_reflectance(x, E, camera, noise=float(np.clip(np.median(rel_x), 1e-3, 0.5)))
     alpha = float(refl.scale)
     stderr = {"alpha": alpha * _rel_stderr(fit.x, fit.cov_block("x")),
-              "beta": beta * _rel_stderr(fit.y, fit.cov_block("y")),
+              "beta": beta * _rel_stderr(fit.y, fit.cov_block("y")) if fit.determined["beta"] else math.nan,
               "gamma": fit.stderr_gamma if fit.determined["gamma"] else math.nan,
               "n": fit.stderr_n if fit.determined["n"] else math.nan}
     determined = {"alpha": True, "beta": bool(fit.determined["beta"]), "gamma": bool(fit.determined["gamma"]),

@@ -41,7 +41,7 @@ Determinacy (SPEC §3)
   :data:`MAX_N_STDERR`.
 * γ and β: undetermined when no highlight is visible — the fitted interface signal nowhere exceeds
   :data:`HIGHLIGHT_SNR` times the residual noise at a minimum of :data:`MIN_HIGHLIGHT_PIXELS` pixels; γ is
-  then the assumed value.
+  then the assumed value (the scene file's) and the interface term is taken as absent (β = 0, y = 0).
 
 References
 ----------
@@ -353,11 +353,12 @@ def _finish(weights, A, Y, gamma, n, fit_n, *, gamma0, n0):
     else:
         n_ok = False
     if not gamma_ok:
-        gamma_report = float(gamma0)
-        B0 = np.concatenate([w.interface(gamma_report, n) for w in weights])
-        x, y, r = _solve_linear(A, B0, Y)
-        y = np.maximum(y, 0.0)
-        B = B0
+        # no highlight: the interface term is not seen, so it is taken as absent (β = 0, y = 0, assumed) and the
+        # body refitted alone; the assumed γ only matters for views where a highlight would show
+        B = np.concatenate([w.interface(float(gamma0), n) for w in weights])
+        x = np.linalg.lstsq(A[:, None], Y, rcond=None)[0][0]
+        y = np.zeros_like(x)
+        r = Y - A[:, None] * x[None, :]
     determined = {"gamma": bool(gamma_ok), "n": bool(n_ok), "beta": bool(gamma_ok)}
     interface = [B[offsets[c]:offsets[c + 1]] for c in range(len(weights))]
     body = [A[offsets[c]:offsets[c + 1]] for c in range(len(weights))]

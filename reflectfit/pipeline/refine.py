@@ -240,8 +240,10 @@ class _Parameterisation:
         theta = dict(theta, **self.held_values)
         S = np.clip(self.S0 + self.P @ np.asarray(theta["dc"]), 0.0, 1.0)
         E = np.maximum(self.Q @ np.concatenate([[1.0], np.asarray(theta["a"])]), 0.0)
-        return ModelParams(alpha=math.exp(theta["log_alpha"]), beta=math.exp(theta["log_beta"]),
-                           gamma=math.exp(theta["log_gamma"]), n=float(theta["n"]) if self.fit_n else p.n,
+        def scalar(name):
+            return getattr(p, name) if f"log_{name}" in self.hold else math.exp(theta[f"log_{name}"])
+
+        return ModelParams(alpha=scalar("alpha"), beta=scalar("beta"), gamma=scalar("gamma"), n=float(theta["n"]) if self.fit_n else p.n,
                            reflectance=Spectrum(GRID_NM, S, name="refined reflectance"),
                            illuminant=Spectrum(GRID_NM, E, name="refined illuminant"),
                            stderr=dict(p.stderr), determined=dict(p.determined), extra=dict(p.extra))
