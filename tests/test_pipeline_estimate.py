@@ -273,7 +273,8 @@ def test_refinement_recovers_a_perturbed_start(single, camera):
     start = dataclasses.replace(truth, alpha=truth.alpha * 1.08, beta=truth.beta * 0.92, gamma=truth.gamma * 1.08)
     res = refine(r.scenes, [img.astype(float)], [r.regions[0].fitted], camera, start, iterations=40, spp=8)
     target = _SceneTarget(r.scenes[0], camera, truth, img, r.regions[0].fitted)
-    truth_loss = render_loss([target], truth, spp=64, seed=7919 * 2)       # refine's check render (seed=1)
+    # refine's two check renders (seed=1)
+    truth_loss = np.mean([render_loss([target], truth, spp=64, seed=cs) for cs in (7919 * 2, 7919 * 2 + 104729)])
     assert res.accepted and res.initial_check_loss > 3 * truth_loss
     assert res.final_check_loss < 1.05 * truth_loss
     for k in ("alpha", "gamma"):

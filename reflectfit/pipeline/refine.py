@@ -30,9 +30,12 @@ primal render I_a (no derivatives) gives the residual r_a = I_a − C, and a dif
 derivative through the surrogate Σ detach(r_a) · I_b, whose gradient (∂I_b/∂θ)ᵀ r_a is unbiased because the two
 renders' noises are independent. The reported loss per iteration is that of I_a (noise adds its variance, a
 constant). Adam (``mi.ad.Adam``) with a learning rate that decays linearly to 20 % follows this gradient for
-:data:`DEFAULT_ITERATIONS` iterations. Finally the classical and the refined parameters are compared on one
-high-spp render with a common seed (common random numbers make the comparison sharp) and the better one is
-kept, so refinement never makes the fit worse.
+:data:`DEFAULT_ITERATIONS` iterations; the result is the mean of the last quarter of the iterates
+(Polyak–Ruppert averaging), which damps the jitter of steps on a noisy gradient. Finally the classical and the
+refined parameters are compared on two independent high-spp check renders, each with a seed common to both
+parameter sets (common random numbers make each comparison sharp), and the refined ones are kept only when they
+are better on both — so the refinement does not replace the classical estimate with a change lost in the
+noise.
 
 References
 ----------
@@ -71,7 +74,7 @@ class RefineResult:
     loss_history : list of float
         Normalised loss ℓ of the primal render at each iteration (dimensionless).
     initial_check_loss, final_check_loss : float
-        ℓ of the initial and refined parameters on the high-spp check render (common seed).
+        ℓ of the initial and refined parameters, mean of the two high-spp check renders (common seeds).
     accepted : bool
         Whether the refined parameters were kept.
     """
@@ -311,8 +314,9 @@ def refine(scenes, captures, fitted_masks, camera, params0, *, fit_n=False, hold
     param = _Parameterisation(params0, fit_n=fit_n, hold=hold)
     theta0 = param.initial()
     check_spp = int(check_spp or max(64, 8 * spp))
-    check_seed = 7919 * (seed + 1)
-    initial_check = render_loss(targets, params0, spp=check_spp, seed=check_seed)
+    check_seeds = (7919 * (seed + 1), 7919 * (seed + 1) + 104729)
+    initial_checks = [render_loss(targets, params0, spp=check_spp, seed=cs) for cs in check_seeds]
+    initial_check = float(np.mean(initial_checks))
     result = RefineResult(params=params0, initial_check_loss=initial_check, final_check_loss=initial_check,
                           iterations=int(iterations), spp=int(spp))
     if iterations <= 0:
@@ -323,6 +327,8 @@ def refine(scenes, captures, fitted_masks, camera, params0, *, fit_n=False, hold
         opt[name] = mi.Float(np.atleast_1d(np.asarray(value, np.float32)))
     base_lr = dict(_LEARNING_RATES)
     history = []
+    averaged = {}
+    average_from = int(0.75 * int(iterations))
     for it in range(int(iterations)):
         frac = it / max(int(iterations) - 1, 1)
         decay = 1.0 - 0.8 * frac
@@ -346,15 +352,24 @@ def refine(scenes, captures, fitted_masks, camera, params0, *, fit_n=False, hold
             values = param.dr_values(opt) if c + 1 < len(targets) else values
         opt.step()
         history.append(loss_value)
+        if it >= average_from:
+            # Polyak–Ruppert averaging of the last iterates: Adam's steps on a noisy gradient jitter around the
+            # optimum; their mean is a steadier estimate than the last one
+            current = {name: np.array(opt[name], dtype=float) for name in theta0}
+            n_avg = it - average_from + 1
+            for name in theta0:
+                averaged[name] = averaged.get(name, 0.0) + (current[name] - averaged.get(name, 0.0)) / n_avg
         if progress:
             progress((it + 1) / iterations, f"refine {it + 1}/{iterations}  loss {loss_value:.3g}")
-    theta = {name: (np.array(opt[name], dtype=float) if name in ("dc", "a") else float(np.array(opt[name])[0]))
+    theta = {name: (averaged[name] if name in ("dc", "a") else float(np.ravel(averaged[name])[0]))
              for name in theta0}
     refined = param.to_params(theta)
-    final_check = render_loss(targets, refined, spp=check_spp, seed=check_seed)
+    final_checks = [render_loss(targets, refined, spp=check_spp, seed=cs) for cs in check_seeds]
+    final_check = float(np.mean(final_checks))
     result.loss_history = history
     result.final_check_loss = final_check
-    if final_check < initial_check:
+    # kept only when better on both independent check renders (one alone lets changes within its noise through)
+    if all(f < i for f, i in zip(final_checks, initial_checks)):
         result.params = refined
         result.accepted = True
     return result
