@@ -11,12 +11,13 @@ convention, see :mod:`reflectfit.pipeline.estimate`), so α, β and α·S are co
 
 Metrics
 -------
-γ err      relative error of γ
+γ err      relative error of γ (final; "classical": before the autodiff refinement)
 n err      |n − n_true| (only when determined)
 S RMSE     RMSE over 400–700 nm of S after the best positive scale onto S_true (the shape; the level of S is a
            convention shared with α)
 αS err     RMSE over 400–700 nm of α·S − α_true·S_true, relative to the RMS of α_true·S_true
 E angle    spectral angle (degrees, 400–700 nm) between estimated and true E
+refined    whether the refinement's result was kept (better on both check renders)
 re-render  relative RMSE of a render of the estimate against a render of the truth over the fitted pixels,
            both at 1024 spp **with the same seed** (common random numbers: the Monte Carlo noise the two share
            cancels, so this measures the model difference, not the renderer's noise)
@@ -101,8 +102,10 @@ def metrics(result, truth, truth_scenes, camera, defaults, spp=1024, seed=4242):
         ie = render_bands(reload_with_params(result.scenes[c], p), spp=spp, seed=seed)
         m = reg.fitted
         rer.append(float(np.sqrt(np.mean((ie[m] - it[m]) ** 2)) / np.sqrt(np.mean(it[m] ** 2))))
+    c = result.classical
     return {
         "gamma_err": abs(p.gamma - truth.gamma) / truth.gamma if p.determined.get("gamma") else math.nan,
+        "gamma_err_classical": abs(c.gamma - truth.gamma) / truth.gamma if p.determined.get("gamma") else math.nan,
         "n_err": abs(p.n - truth.n) if p.determined.get("n") else math.nan,
         "S_rmse": float(np.sqrt(np.mean((k * S_e - S_t) ** 2))),
         "aS_err": float(np.sqrt(np.mean((aS_e - aS_t) ** 2)) / np.sqrt(np.mean(aS_t ** 2))),
@@ -186,7 +189,7 @@ def cases(quick=False):
     return out
 
 
-COLUMNS = [("case", None), ("γ err %", "gamma_err"), ("n err", "n_err"), ("S RMSE", "S_rmse"), ("αS err %", "aS_err"),
+COLUMNS = [("case", None), ("γ err %", "gamma_err"), ("γ err classical %", "gamma_err_classical"), ("n err", "n_err"), ("S RMSE", "S_rmse"), ("αS err %", "aS_err"),
            ("β err %", "beta_err"), ("E angle °", "E_angle"), ("re-render %", "rerender"), ("determined", "determined"),
            ("refined", "refined"), ("time s", "time_s")]
 
@@ -198,7 +201,7 @@ def fmt(key, v):
         return "yes" if v else "no"
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "—"
-    if key in ("gamma_err", "aS_err", "beta_err", "rerender"):
+    if key in ("gamma_err", "gamma_err_classical", "aS_err", "beta_err", "rerender"):
         return f"{100 * v:.2f}"
     if key == "time_s":
         return f"{v:.1f}"

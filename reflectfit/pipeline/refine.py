@@ -29,7 +29,7 @@ A render I = Ī + ε is a Monte Carlo estimate; ∇ℓ = 2 (∂I/∂θ)ᵀ (I �
 primal render I_a (no derivatives) gives the residual r_a = I_a − C, and a differentiable render I_b gives the
 derivative through the surrogate Σ detach(r_a) · I_b, whose gradient (∂I_b/∂θ)ᵀ r_a is unbiased because the two
 renders' noises are independent. The reported loss per iteration is that of I_a (noise adds its variance, a
-constant). Adam (``mi.ad.Adam``) with a learning rate that decays linearly to 20 % follows this gradient for
+constant). Adam (``mi.ad.Adam``) with a learning rate that decays linearly to 5 % follows this gradient for
 :data:`DEFAULT_ITERATIONS` iterations; the result is the mean of the last quarter of the iterates
 (Polyak–Ruppert averaging), which damps the jitter of steps on a noisy gradient. Finally the classical and the
 refined parameters are compared on two independent high-spp check renders, each with a seed common to both
@@ -331,7 +331,7 @@ def refine(scenes, captures, fitted_masks, camera, params0, *, fit_n=False, hold
     average_from = int(0.75 * int(iterations))
     for it in range(int(iterations)):
         frac = it / max(int(iterations) - 1, 1)
-        decay = 1.0 - 0.8 * frac
+        decay = 1.0 - 0.95 * frac
         for name in theta0:
             opt.set_learning_rate({name: base_lr[name] * decay})
         values = param.dr_values(opt)
