@@ -23,9 +23,13 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# Speed and accuracy numbers (minutes; results are recorded in BENCHMARKS.md and the README).
 benchmarks: $(STAMP)
 	$(BIN)/python benchmarks/bench_render.py
 	$(BIN)/python benchmarks/bench_sampling.py
+	$(BIN)/python benchmarks/bench_spectral_priors.py
+	$(BIN)/python benchmarks/bench_estimate.py
+	$(BIN)/python benchmarks/accuracy_table.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info
