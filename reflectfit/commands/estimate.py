@@ -78,7 +78,7 @@ def run(args):
     p = result.params
     flags = "".join(f", {k} undetermined" for k, v in p.determined.items() if not v)
     print(f"reflectfit estimate: wrote {out}/ ({', '.join(files)}); α={p.alpha:.4g} β={p.beta:.4g} "
-          f"γ={p.gamma:.4g} rad n={p.n if isinstance(p.n, float) else 'spectrum'}{flags}; re-render rel. RMSE "
+          f"γ={p.gamma:.4g} rad n={f'{p.n:.4g}' if isinstance(p.n, float) else 'spectrum'}{flags}; re-render rel. RMSE "
           + ", ".join(f"{q:.3g}" for q in quality), file=sys.stdout)
     for w in result.warnings:
         print(f"reflectfit estimate: warning: {w}", file=sys.stderr)

@@ -34,7 +34,7 @@ from ..spectra import GRID_NM, Spectrum
 __all__ = ["write_outputs", "rerender", "fit_quality", "FITTED_SPP"]
 
 #: Samples per pixel of the re-rendered capture.
-FITTED_SPP = 512
+FITTED_SPP = 1024
 
 
 def _suffix(c):
@@ -160,7 +160,7 @@ def _fmt(v, digits=4):
     return f"{v:.{digits}g}"
 
 
-def _report_md(result, quality, files):
+def _report_md(result, quality, files, fitted_spp=FITTED_SPP):
     p, c = result.params, result.classical
     lines = ["# reflectfit estimate", ""]
     lines += [f"Captures: {', '.join(f'`{n}`' for n in result.capture_names)}  ",
@@ -196,6 +196,8 @@ def _report_md(result, quality, files):
         lines.append(f"| `{name}` | {cnt.get('fitted', 0)} | {cnt.get('highlight', 0)} | {cnt.get('saturated', 0)} "
                      f"| {_fmt(q, 3)} |")
     g = result.geometric
+    lines += ["", f"Re-render relative RMSE: ‖fitted − capture‖ / ‖capture‖ over the fitted pixels; it includes the "
+              f"capture's own noise and the re-render's Monte Carlo noise ({fitted_spp} spp)."]
     lines += ["", f"Geometric fit: residual σ = {_fmt(g.sigma)}, θQ span of highlight pixels "
               f"{_fmt(g.theta_q_span_deg, 3)}°.", ""]
     ref = result.refinement
@@ -255,7 +257,7 @@ def write_outputs(result, out_dir, *, fitted_spp=FITTED_SPP):
         _plot_spectra(stage / "spectra.png", result)
         _plot_convergence(stage / "convergence.png", result)
         files = ["params.json"] + files + ["spectra.png", "convergence.png", "report.md"]
-        (stage / "report.md").write_text(_report_md(result, quality, files))
+        (stage / "report.md").write_text(_report_md(result, quality, files, fitted_spp))
         for f in files:
             os.replace(stage / f, out / f)
         return files, quality
