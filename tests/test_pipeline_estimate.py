@@ -283,6 +283,20 @@ def test_refinement_recovers_a_perturbed_start(single, camera):
     assert len(res.loss_history) == 40 and np.mean(res.loss_history[-5:]) < np.mean(res.loss_history[:5])
 
 
+def test_band_names_out_of_alphabetical_order(single, camera):
+    """specfilm writes its channels in alphabetical order of the band names; every stage must map them back. The
+    same sensitivities under names in another order give the same estimate and the same refinement loss."""
+    from reflectfit.sensors import Camera
+
+    truth, path, img, r = single
+    names = ["Zeta", "Eta", "Beta", "Alpha", "Mu", "Nu"]
+    shuffled = Camera(camera.wavelengths_nm, camera.sensitivities, names, name="shuffled")
+    r2 = estimate([img], [str(path)], shuffled, progress=False, refine_iterations=0)
+    assert r2.params.gamma == pytest.approx(r.classical.gamma, rel=1e-6)
+    assert r2.refinement.initial_check_loss == pytest.approx(r.refinement.initial_check_loss, rel=1e-3)
+    assert rerender_error(r2, truth) <= 0.01
+
+
 def test_progress_display():
     s = io.StringIO()
     Progress(s, force=True)("geometric", 0.5, "γ grid")
