@@ -189,7 +189,8 @@ def cases(quick=False):
     return out
 
 
-COLUMNS = [("case", None), ("γ err %", "gamma_err"), ("γ err classical %", "gamma_err_classical"), ("n err", "n_err"), ("S RMSE", "S_rmse"), ("αS err %", "aS_err"),
+COLUMNS = [("case", None), ("γ err %", "gamma_err"), ("γ err classical %", "gamma_err_classical"), ("n err", "n_err"),
+           ("S RMSE", "S_rmse"), ("αS err %", "aS_err"),
            ("β err %", "beta_err"), ("E angle °", "E_angle"), ("re-render %", "rerender"), ("determined", "determined"),
            ("refined", "refined"), ("time s", "time_s")]
 

@@ -153,7 +153,8 @@ def test_light_inside_object_is_an_error(tmp_path, camera):
 
 def test_object_outside_view_is_an_error(tmp_path, camera):
     path = tmp_path / "away.xml"
-    path.write_text(_scene_text(**{'<point name="center" x="0" y="0" z="0"/>': '<point name="center" x="40" y="0" z="0"/>'}))
+    path.write_text(_scene_text(**{'<point name="center" x="0" y="0" z="0"/>':
+                                   '<point name="center" x="40" y="0" z="0"/>'}))
     with pytest.raises(InputError, match="covers no whole pixel"):
         pixel_geometry(load_scene(path, camera, defaults=SIZE))
 

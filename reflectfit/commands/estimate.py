@@ -32,7 +32,8 @@ def add_parser(sub):
     p.add_argument("--mask", metavar="MASK.png|.exr", default=None,
                    help="pixels to fit: PNG non-zero / EXR > 0.5 (first or Y channel) keeps a pixel")
     p.add_argument("--iterations", type=nonneg_int, default=None,
-                   help="autodiff refinement iterations (default 80; 0 skips the refinement)")
+                   help="autodiff refinement iterations (default 80, 160 for a path-traced scene; 0 skips "
+                        "the refinement)")
     p.add_argument("--refine-spp", type=positive_int, default=None, metavar="N",
                    help="samples per pixel of each refinement render (default 8)")
     p.add_argument("--seed", type=int, default=1, help="seed of the refinement renders")

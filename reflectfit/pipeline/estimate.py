@@ -206,7 +206,8 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, progress=N
     subsamples : int
         s × s sub-pixel rays per pixel for the geometry (box filter).
     refine_iterations, refine_spp : int, optional
-        Autodiff refinement iterations (0: skip) and spp (defaults of :mod:`.refine`).
+        Autodiff refinement iterations (0: skip) and spp (defaults of :mod:`.refine`; twice the iterations when
+        a scene uses the ``path`` integrator, whose interreflections the classical fit does not model).
     seed : int
         Seed of the refinement's renders.
     capture_names : list of str, optional
@@ -389,7 +390,12 @@ def _estimate(captures, scenes, camera, *, saturation, mask, progress, subsample
 
     # 6. refinement -----------------------------------------------------------------------------------------
     t0 = time.perf_counter()
-    iters = refine_mod.DEFAULT_ITERATIONS if refine_iterations is None else int(refine_iterations)
+    if refine_iterations is None:
+        # interreflections (a path integrator) are only in the rendered loss, not in the classical fit: the
+        # refinement then has a real bias to remove and gets twice the iterations (vase: γ −13 % → +0.5 %)
+        iters = refine_mod.DEFAULT_ITERATIONS * (2 if any(_has_path_integrator(s) for s in loaded) else 1)
+    else:
+        iters = int(refine_iterations)
     spp = refine_mod.DEFAULT_SPP if refine_spp is None else int(refine_spp)
     report("refine", 0.0, "rendering")
     ref = refine_mod.refine(loaded, captures, [r.fitted for r in regions], camera, classical,
@@ -419,6 +425,14 @@ def _estimate(captures, scenes, camera, *, saturation, mask, progress, subsample
                           captures=captures, geometry=geometry, regions=regions, geometric=fit, illuminant=ill,
                           reflectance=refl, refinement=ref, timings=timings, warnings=warnings,
                           capture_names=names)
+
+
+def _has_path_integrator(loaded):
+    """Whether the scene renders with the ``path`` integrator (interreflections)."""
+    import xml.etree.ElementTree as ET
+
+    root = ET.fromstring(loaded.xml)
+    return any(el.tag == "integrator" and el.get("type") == "path" for el in root)
 
 
 def _scene_illuminant(loaded):

@@ -11,9 +11,10 @@ components P_j of :class:`~reflectfit.pipeline.reflectance.ReflectanceBasis` (S�
 classical E₀ (a₀ = 1 held: the scale of E is the report's convention, α and β carry the rest). The scenes are
 loaded with the classical estimate; every iteration writes the parameters into ``mi.traverse`` of the scene
 (``object.alpha``, ``object.beta``, ``object.gamma``, ``object.n.value``, ``object.reflectance.values`` and the
-point emitters' ``intensity.values``; :func:`reload_with_params` puts regular spectra there first) and calls ``mi.render`` through the six-band ``specfilm``, i.e. the same
-``torrance_sparrow`` plugin as every other evaluation. A scene whose integrator is ``path`` is differentiated
-with ``prb`` (same depth); ``direct`` is differentiated as it is.
+point emitters' ``intensity.values``; :func:`reload_with_params` puts regular spectra there first) and calls
+``mi.render`` through the six-band ``specfilm``, i.e. the same ``torrance_sparrow`` plugin as every other
+evaluation. A scene whose integrator is ``path`` is differentiated with ``prb`` (same depth); ``direct`` is
+differentiated as it is.
 
 Loss
 ----
@@ -51,7 +52,8 @@ import numpy as np
 from ..params import ModelParams
 from ..spectra import GRID_NM, Spectrum
 
-__all__ = ["RefineResult", "refine", "render_loss", "reload_with_params", "DEFAULT_ITERATIONS", "DEFAULT_SPP", "REFLECTANCE_COMPONENTS",
+__all__ = ["RefineResult", "refine", "render_loss", "reload_with_params", "DEFAULT_ITERATIONS", "DEFAULT_SPP",
+           "REFLECTANCE_COMPONENTS",
            "COEFFICIENT_RIDGE"]
 
 DEFAULT_ITERATIONS = 80
@@ -243,10 +245,12 @@ class _Parameterisation:
         theta = dict(theta, **self.held_values)
         S = np.clip(self.S0 + self.P @ np.asarray(theta["dc"]), 0.0, 1.0)
         E = np.maximum(self.Q @ np.concatenate([[1.0], np.asarray(theta["a"])]), 0.0)
+
         def scalar(name):
             return getattr(p, name) if f"log_{name}" in self.hold else math.exp(theta[f"log_{name}"])
 
-        return ModelParams(alpha=scalar("alpha"), beta=scalar("beta"), gamma=scalar("gamma"), n=float(theta["n"]) if self.fit_n else p.n,
+        return ModelParams(alpha=scalar("alpha"), beta=scalar("beta"), gamma=scalar("gamma"),
+                           n=float(theta["n"]) if self.fit_n else p.n,
                            reflectance=Spectrum(GRID_NM, S, name="refined reflectance"),
                            illuminant=Spectrum(GRID_NM, E, name="refined illuminant"),
                            stderr=dict(p.stderr), determined=dict(p.determined), extra=dict(p.extra))

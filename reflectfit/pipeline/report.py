@@ -129,7 +129,8 @@ def _plot_residual(path, capture, fitted, regions):
 def _plot_regions(path, regions):
     fig = _figure(6.4, 5.0)
     ax = fig.subplots()
-    colours = {"background": (0.1, 0.1, 0.1), "edge": (0.4, 0.4, 0.4), "shadowed": (0.2, 0.2, 0.6), "shadow_edge": (0.5, 0.5, 0.9),
+    colours = {"background": (0.1, 0.1, 0.1), "edge": (0.4, 0.4, 0.4), "shadowed": (0.2, 0.2, 0.6),
+               "shadow_edge": (0.5, 0.5, 0.9),
                "matte": (0.3, 0.7, 0.3), "highlight": (1.0, 0.9, 0.2), "excluded": (0.6, 0.3, 0.1),
                "saturated": (1.0, 0.0, 1.0)}
     rgb = np.zeros(regions.object.shape + (3,))
@@ -180,7 +181,8 @@ def _report_md(result, quality, files, fitted_spp=FITTED_SPP):
         det = p.determined.get(key, True)
         note = "" if det else " (assumed)"
         lines.append(f"| {label} | {_fmt(v)}{note} | {_fmt(p.stderr.get(key))} | {_fmt(bool(det))} | {_fmt(cv)} |")
-    lines.append(f"| γ (degrees) | {_fmt(math.degrees(p.gamma))} | {_fmt(math.degrees(p.stderr.get('gamma') or math.nan))}"
+    se_deg = math.degrees(p.stderr.get("gamma") or math.nan)
+    lines.append(f"| γ (degrees) | {_fmt(math.degrees(p.gamma))} | {_fmt(se_deg)}"
                  " | | |")
     diag = p.extra.get("diagnostics", {})
     lines += ["", f"Scale convention: {diag.get('convention', '')}.", ""]
