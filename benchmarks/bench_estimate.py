@@ -42,6 +42,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=2)
     ap.add_argument("--out", default=None, help="append the table to this markdown file")
+    ap.add_argument("--scene", default=str(ROOT / "scenes" / "sphere.xml"),
+                    help="scene file (default scenes/sphere.xml, 160×120)")
     args = ap.parse_args(argv)
 
     from reflectfit.pipeline.estimate import estimate
@@ -55,7 +57,7 @@ def main(argv=None):
     E = named_illuminant("D65")(GRID_NM)
     truth = ModelParams(alpha=0.3, beta=0.5, gamma=0.12, n=1.5, reflectance=Spectrum(GRID_NM, S),
                         illuminant=Spectrum(GRID_NM, 100 * E / E.max()))
-    scene = ROOT / "scenes" / "sphere.xml"
+    scene = Path(args.scene)
     t0 = time.perf_counter()
     img = render_bands(load_scene(scene, camera, truth), spp=256, seed=1)
     img = apply_sensor_noise(img, saturation=1.2 * float(img.max()), full_well_e=5000, read_noise_e=4, seed=2)
@@ -80,7 +82,8 @@ def main(argv=None):
         print(f"run {run + 1}: " + ", ".join(f"{k} {v:.2f}" for k, v in rows[-1].items()
                                                if isinstance(v, float)), file=sys.stderr)
     stages = ["scenes", "geometry", "regions", "geometric", "spectra", "refine", "estimate", "outputs", "total"]
-    lines = [f"`estimate` on a 160×120 six-band capture of scenes/sphere.xml ({os.cpu_count()} CPU cores, "
+    lines = [f"`estimate` on a {img.shape[1]}×{img.shape[0]} six-band capture of {scene.parent.name}/{scene.name} "
+             f"({os.cpu_count()} CPU cores, "
              f"llvm_ad_spectral; capture render {t_capture:.1f} s not included; process peak RSS before the "
              f"estimate {rss_before:.0f} MiB)", "",
              "| run | " + " | ".join(stages) + " | peak RSS MiB | Python/numpy peak MiB |",

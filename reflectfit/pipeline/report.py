@@ -83,21 +83,26 @@ def _plot_spectra(path, result):
 
 
 def _plot_convergence(path, result):
-    fig = _figure()
-    ax = fig.subplots()
+    fig = _figure(9.0, 3.6)
+    ax_g, ax_r = fig.subplots(1, 2)
+    h = np.asarray(result.geometric.history, float)
+    ax_g.plot(np.arange(1, h.size + 1), h)
+    ax_g.set(xlabel="evaluation (grid, then least squares)", ylabel="mean squared residual (band units²)",
+             title="geometric fit (variable projection)")
+    ax_g.set_yscale("log")
     ref = result.refinement
     if ref is not None and ref.loss_history:
-        ax.plot(np.arange(1, len(ref.loss_history) + 1), ref.loss_history, label=f"refinement ({ref.spp} spp)")
-        ax.axhline(ref.initial_check_loss, color="k", ls="--", lw=0.8, label="check: classical")
-        ax.axhline(ref.final_check_loss, color="r", ls=":", lw=0.8,
-                   label="check: refined" + (" (kept)" if ref.accepted else " (rejected)"))
-        ax.set(xlabel="iteration", ylabel="normalised squared error", title="autodiff refinement")
+        ax_r.plot(np.arange(1, len(ref.loss_history) + 1), ref.loss_history, label=f"loss at {ref.spp} spp")
+        ax_r.axhline(ref.initial_check_loss, color="k", ls="--", lw=0.8, label="check render: classical")
+        ax_r.axhline(ref.final_check_loss, color="r", ls=":", lw=0.8,
+                     label="check render: refined" + (" (kept)" if ref.accepted else " (rejected)"))
+        ax_r.set(xlabel="Adam iteration", ylabel="normalised squared error",
+                 title="autodiff refinement\n(loss includes render noise)")
+        ax_r.set_yscale("log")
+        ax_r.legend(fontsize=8)
     else:
-        h = np.asarray(result.geometric.history, float)
-        ax.plot(np.arange(1, h.size + 1), h, label="geometric fit (projected residual)")
-        ax.set(xlabel="evaluation", ylabel="mean squared residual", title="geometric fit")
-    ax.set_yscale("log")
-    ax.legend()
+        ax_r.text(0.5, 0.5, "no refinement", ha="center", va="center", transform=ax_r.transAxes)
+        ax_r.set_axis_off()
     fig.tight_layout()
     fig.savefig(path)
 
