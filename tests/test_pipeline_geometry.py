@@ -172,3 +172,22 @@ def test_saturation_regions_and_plateau(sphere_geometry):
     r2 = base_regions(g, img, saturation=5.0, mask=mask)
     assert not r2.fitted[:, : g.width // 2].any() and r2.fitted.sum() < r.fitted.sum()
     assert detect_saturation(np.random.default_rng(0).random((8, 8, 3))) is None
+
+
+def test_read_mask_png_exr_and_errors(tmp_path):
+    import matplotlib.image as mpimg
+
+    from reflectfit.pipeline.regions import read_mask
+    from reflectfit.sensors import write_exr
+
+    keep = np.zeros((6, 8), bool)
+    keep[1:4, 2:7] = True
+    mpimg.imsave(tmp_path / "m.png", keep.astype(float), cmap="gray", vmin=0, vmax=1)
+    assert np.array_equal(read_mask(tmp_path / "m.png", (8, 6)), keep)
+    write_exr(tmp_path / "m.exr", keep.astype(np.float32)[..., None], ["Y"])
+    assert np.array_equal(read_mask(tmp_path / "m.exr", (8, 6)), keep)
+    with pytest.raises(InputError, match="8×6 pixels but the scene's film is 9×6"):
+        read_mask(tmp_path / "m.png", (9, 6))
+    (tmp_path / "m.tif").write_bytes(b"x")
+    with pytest.raises(InputError, match=".png or .exr"):
+        read_mask(tmp_path / "m.tif", (8, 6))
