@@ -297,6 +297,29 @@ def test_band_names_out_of_alphabetical_order(single, camera):
     assert rerender_error(r2, truth) <= 0.01
 
 
+def test_scene_emitter_intensity_is_read_from_any_spectrum_type(tmp_path, camera):
+    """The scale reference (and the illuminant assumed without a highlight) is the scene file's point-emitter
+    intensity, evaluated by Mitsuba's emitter itself: a tabulated spectrum comes back as written, a blackbody
+    with Planck's shape."""
+    import colour
+
+    from reflectfit.pipeline.estimate import _emitter_intensity
+
+    d50 = illuminant("D50")
+    e = _emitter_intensity(load_scene(scene_file(tmp_path / "tab.xml", illum=d50), camera))
+    assert np.allclose(e(GRID_NM), d50(GRID_NM), rtol=1e-5)
+    root = ET.parse(scene_file(tmp_path / "bb.xml")).getroot()
+    for em in root.iter("emitter"):
+        for child in [c for c in em if c.get("name") == "intensity"]:
+            em.remove(child)
+        em.append(ET.fromstring('<spectrum name="intensity" type="blackbody"><float name="temperature" '
+                                'value="3000"/></spectrum>'))
+    (tmp_path / "bb.xml").write_text(ET.tostring(root, encoding="unicode"))
+    e = _emitter_intensity(load_scene(tmp_path / "bb.xml", camera))(GRID_NM)
+    planck = colour.sd_blackbody(3000, colour.SpectralShape(360, 830, 5)).values
+    assert np.allclose(e / e.max(), planck / planck.max(), rtol=0.01)
+
+
 def test_progress_display():
     s = io.StringIO()
     Progress(s, force=True)("geometric", 0.5, "γ grid")

@@ -132,29 +132,35 @@ def _object_guess(loaded):
     return gamma, n
 
 
-def _reference_luminance(loaded):
-    """CIE luminance ∫E ȳ dλ of the first point emitter's intensity as written in the scene file."""
+def _emitter_intensity(loaded):
+    """Radiant intensity I(λ) on :data:`GRID_NM` of the scene file's first point emitter, evaluated by the emitter
+    itself (any Mitsuba spectrum type: uniform, tabulated, blackbody, …), as a :class:`Spectrum`.
+
+    ``sample_direction`` from a point at distance 1 returns I(λ)/d² for the wavelengths of the interaction.
+    """
+    import drjit as dr
     import mitsuba as mi
 
     for em in loaded.scene.emitters():
-        p = mi.traverse(em)
-        keys = list(p.keys())
-        if "position" not in keys:
+        if "position" not in mi.traverse(em).keys():
             continue
-        if "intensity.value" in keys:
-            v = float(np.array(p["intensity.value"]).ravel()[0])
-            return luminance(Spectrum(GRID_NM, np.full(GRID_NM.size, v)))
-        if "intensity.values" in keys:
-            vals = np.array(p["intensity.values"], float).ravel()
-            if "intensity.range" in keys:
-                lo, hi = np.array(p["intensity.range"], float).ravel()[:2]
-                wl = np.linspace(lo, hi, vals.size)
-            elif "intensity.wavelengths" in keys:
-                wl = np.array(p["intensity.wavelengths"], float).ravel()
-            else:
-                break
-            return luminance(Spectrum(wl, vals))
-    return luminance(Spectrum(GRID_NM, np.ones(GRID_NM.size)))
+        pos = np.array(mi.traverse(em)["position"], float).ravel()[:3]
+        n = GRID_NM.size
+        it = dr.zeros(mi.Interaction3f, n)
+        it.p = mi.Point3f(*[float(c) for c in pos + np.array([0.0, 0.0, 1.0])])
+        wl = GRID_NM.astype(np.float32)
+        it.wavelengths = type(it.wavelengths)(*[mi.Float(wl)] * len(it.wavelengths))
+        ds, weight = em.sample_direction(it, mi.Point2f(0.5, 0.5))
+        values = np.broadcast_to(np.array(weight[0], float).ravel(), (n,)) * np.square(
+            np.broadcast_to(np.array(ds.dist, float).ravel(), (n,)))
+        if np.all(np.isfinite(values)) and np.any(values > 0):
+            return Spectrum(GRID_NM, np.maximum(values, 0.0), name="scene file's point-emitter intensity")
+    return Spectrum(GRID_NM, np.ones(GRID_NM.size), name="unit intensity (no usable point emitter spectrum)")
+
+
+def _reference_luminance(loaded):
+    """CIE luminance ∫E ȳ dλ of the first point emitter's intensity as written in the scene file."""
+    return luminance(_emitter_intensity(loaded))
 
 
 def _rel_stderr(v, cov):
@@ -353,7 +359,7 @@ def _estimate(captures, scenes, camera, *, saturation, mask, progress, subsample
         E = _scene_illuminant(loaded[0])
         beta = 0.0
         warnings.append("the illuminant's spectrum is not determined (no highlight): the scene file's point-emitter "
-                        "intensity (as a constant of its luminance) is assumed, and β = 0")
+                        "intensity is assumed, and β = 0")
     report("spectra", 0.5, "reflectance")
     cov_x = fit.cov_block("x")
     rel_x = np.sqrt(np.maximum(np.diag(cov_x), 0.0)) / np.maximum(x, 1e-300)
@@ -436,10 +442,9 @@ def _has_path_integrator(loaded):
 
 
 def _scene_illuminant(loaded):
-    """The first point emitter's intensity as a Spectrum (a constant of the same luminance when not tabulated)."""
-    lum = _reference_luminance(loaded)
-    one = luminance(Spectrum(GRID_NM, np.ones(GRID_NM.size)))
-    return Spectrum(GRID_NM, np.full(GRID_NM.size, lum / one), name="assumed illuminant (scene file)")
+    """The first point emitter's intensity in the scene file (assumed when no highlight shows the illuminant)."""
+    e = _emitter_intensity(loaded)
+    return Spectrum(GRID_NM, e(GRID_NM), name="assumed illuminant (scene file)")
 
 
 def _jsonable(obj):
