@@ -46,6 +46,9 @@ from reflectfit.sensors import apply_sensor_noise, default_camera  # noqa: E402
 from reflectfit.spectra import GRID_NM, Spectrum, luminance, named_illuminant  # noqa: E402
 
 VIS = (GRID_NM >= 400) & (GRID_NM <= 700)
+#: The prediction check's new camera position (looking at the origin) and light position.
+NEW_VIEW = (4.2, 1.5, 4.2)
+NEW_LIGHT = (-1.0, 4.0, 4.5)
 
 
 def patch(name):
@@ -60,15 +63,18 @@ def illuminant(name, peak=100.0):
     return Spectrum(GRID_NM, e / e[VIS].max() * peak, name=name)
 
 
-def scene_with(src, tmpdir, tag, *, light=None, illum=None):
-    """A copy of scene ``src`` in ``tmpdir`` with the point light moved and its intensity set to ``illum`` (file
-    names made absolute so meshes still resolve)."""
+def scene_with(src, tmpdir, tag, *, light=None, illum=None, view=None):
+    """A copy of scene ``src`` in ``tmpdir`` with the point light moved, its intensity set to ``illum`` and, with
+    ``view``, the camera moved to that origin (same target); file names made absolute so meshes still resolve."""
     import xml.etree.ElementTree as ET
 
     from reflectfit.scene import spectrum_xml
 
     tree = ET.parse(src)
     root = tree.getroot()
+    if view is not None:
+        for el in root.iter("lookat"):
+            el.set("origin", ", ".join(f"{v:g}" for v in view))
     for em in root.iter("emitter"):
         if em.get("type") != "point":
             continue
@@ -103,7 +109,30 @@ def metrics(result, truth, truth_scenes, camera, defaults, spp=1024, seed=4242):
         m = reg.fitted
         rer.append(float(np.sqrt(np.mean((ie[m] - it[m]) ** 2)) / np.sqrt(np.mean(it[m] ** 2))))
     c = result.classical
+    # predictions: a new view and light, and a new illuminant (same view), against the truth rendered the same way
+    from reflectfit.commands.render import illuminant_for
+    from reflectfit.pipeline.illuminant import smoothed_angle_deg, white_point_delta_e00
+    from reflectfit.pipeline.reflectance import body_colour_delta_e00
+
+    def rel_rmse(a, b):
+        m = (a.max(axis=-1) > 0) | (b.max(axis=-1) > 0)
+        return float(np.sqrt(np.mean((a[m] - b[m]) ** 2)) / np.sqrt(np.mean(a[m] ** 2)))
+
+    new_view = scene_with(truth_scenes[0], Path(truth_scenes[0]).parent, "newview", light=NEW_LIGHT,
+                          illum=truth.illuminant, view=NEW_VIEW)
+    it = render_bands(load_scene(new_view, camera, truth, defaults=defaults), spp=spp, seed=seed)
+    ie = render_bands(load_scene(new_view, camera, p, defaults=defaults), spp=spp, seed=seed)
+    new_name = "A" if truth.illuminant.name != "A" else "D65"
+    it2 = render_bands(load_scene(truth_scenes[0], camera, truth, illuminant=illuminant_for(truth, new_name),
+                                  defaults=defaults), spp=spp, seed=seed)
+    ie2 = render_bands(load_scene(truth_scenes[0], camera, p, illuminant=illuminant_for(p, new_name),
+                                  defaults=defaults), spp=spp, seed=seed)
     return {
+        "body_de00": body_colour_delta_e00(p.reflectance(GRID_NM), truth.reflectance(GRID_NM)),
+        "E_white_de00": white_point_delta_e00(p.illuminant(GRID_NM), truth.illuminant(GRID_NM)),
+        "E_smoothed": smoothed_angle_deg(p.illuminant(GRID_NM), truth.illuminant(GRID_NM)),
+        "new_view": rel_rmse(it, ie),
+        "new_illuminant": rel_rmse(it2, ie2),
         "gamma_err": abs(p.gamma - truth.gamma) / truth.gamma if p.determined.get("gamma") else math.nan,
         "gamma_err_classical": abs(c.gamma - truth.gamma) / truth.gamma if p.determined.get("gamma") else math.nan,
         "n_err": abs(p.n - truth.n) if p.determined.get("n") else math.nan,
@@ -117,6 +146,11 @@ def metrics(result, truth, truth_scenes, camera, defaults, spp=1024, seed=4242):
 
 def run_case(case, camera, tmpdir):
     from reflectfit.pipeline.estimate import estimate
+
+    if case.get("camera"):
+        from reflectfit.sensors import Camera
+
+        camera = Camera.from_csv(ROOT / case["camera"])
 
     truth = ModelParams(alpha=case.get("alpha", 0.3), beta=case.get("beta", 0.5), gamma=case.get("gamma", 0.12),
                         n=case.get("n", 1.5), reflectance=patch(case["patch"]), illuminant=illuminant(case["illum"]))
@@ -149,6 +183,7 @@ def run_case(case, camera, tmpdir):
                       refine_iterations=case.get("iterations"))
     elapsed = time.perf_counter() - t0
     m = metrics(result, truth, paths, camera, defaults)
+    m["camera"] = case.get("camera_name", "default")
     m["time_s"] = elapsed
     m["determined"] = "".join(k[0] for k, v in result.params.determined.items() if v)
     m["warnings"] = len(result.warnings)
@@ -181,6 +216,10 @@ def cases(quick=False):
         dict(id="cyl-purple-A-noise", scene="cylinder.xml", patch="purple", illum="A", lights=[(2, 2, 5)],
              noise=True),
         dict(id="vase-bluishgreen-D65", scene="vase.xml", patch="bluish green", illum="D65", lights=[(2.5, 3, 5)]),
+        dict(id="sph-darkskin-A-altcam", scene="sphere.xml", patch="dark skin", illum="A", lights=[L1],
+             camera="scenes/cameras/alt_six_band.csv", camera_name="alt"),
+        dict(id="sph-magenta-LEDB3-altcam-noise-clipped", scene="sphere.xml", patch="magenta", illum="LED-B3",
+             lights=[L2], camera="scenes/cameras/alt_six_band.csv", camera_name="alt", noise=True, clip=0.15),
     ]
     if quick:
         out = out[:3] + out[6:8]
@@ -191,7 +230,10 @@ def cases(quick=False):
 
 COLUMNS = [("case", None), ("γ err %", "gamma_err"), ("γ err classical %", "gamma_err_classical"), ("n err", "n_err"),
            ("S RMSE", "S_rmse"), ("αS err %", "aS_err"),
-           ("β err %", "beta_err"), ("E angle °", "E_angle"), ("re-render %", "rerender"), ("determined", "determined"),
+           ("body ΔE00", "body_de00"), ("β err %", "beta_err"), ("E angle °", "E_angle"),
+           ("E smoothed °", "E_smoothed"), ("E white ΔE00", "E_white_de00"), ("re-render %", "rerender"),
+           ("new view+light %", "new_view"), ("new illuminant %", "new_illuminant"), ("camera", "camera"),
+           ("determined", "determined"),
            ("refined", "refined"), ("time s", "time_s")]
 
 
@@ -202,11 +244,11 @@ def fmt(key, v):
         return "yes" if v else "no"
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "—"
-    if key in ("gamma_err", "gamma_err_classical", "aS_err", "beta_err", "rerender"):
+    if key in ("gamma_err", "gamma_err_classical", "aS_err", "beta_err", "rerender", "new_view", "new_illuminant"):
         return f"{100 * v:.2f}"
     if key == "time_s":
         return f"{v:.1f}"
-    return f"{v:.3f}" if key != "E_angle" else f"{v:.2f}"
+    return f"{v:.3f}" if key not in ("E_angle", "E_smoothed", "body_de00", "E_white_de00") else f"{v:.2f}"
 
 
 def main(argv=None):

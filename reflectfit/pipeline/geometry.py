@@ -174,7 +174,8 @@ def pixel_geometry(loaded, *, subsamples=3):
         raise InputError(f"{loaded.path}: the scene has no point light")
     inside = light_inside_object(loaded)
     if inside:
-        raise InputError(f"{loaded.path}: point light {inside[0] + 1} at {tuple(lights[inside[0]])} is inside "
+        raise InputError(f"{loaded.path}: point light {inside[0] + 1} at "
+                         f"({', '.join(f'{v:.4g}' for v in lights[inside[0]])}) is inside "
                          "the object")
     sensor = loaded.scene.sensors()[0]
     obj = loaded.object_shape
