@@ -13,6 +13,12 @@ Metrics
 -------
 γ err      relative error of γ (final; "classical": before the autodiff refinement)
 n err      |n − n_true| (only when determined)
+body ΔE    CIEDE2000 and CIE 1976 ΔE*ab of the body colour (S under CIE D65, 2° observer, S best-scaled)
+E smoothed angle between E and E_true after Gaussian smoothing σ = 20 nm; E white ΔE00: their white points
+new view+light / new illuminant
+           relative RMSE of the estimate's render against the truth's (same seed and spp) in a new camera
+           position (NEW_VIEW) with the light moved (NEW_LIGHT), and in the capture view under a new illuminant
+           (CIE A, or D65 when the truth is A) scaled to the same luminance
 S RMSE     RMSE over 400–700 nm of S after the best positive scale onto S_true (the shape; the level of S is a
            convention shared with α)
 αS err     RMSE over 400–700 nm of α·S − α_true·S_true, relative to the RMS of α_true·S_true
@@ -129,6 +135,7 @@ def metrics(result, truth, truth_scenes, camera, defaults, spp=1024, seed=4242):
                                   defaults=defaults), spp=spp, seed=seed)
     return {
         "body_de00": body_colour_delta_e00(p.reflectance(GRID_NM), truth.reflectance(GRID_NM)),
+        "body_de76": body_colour_delta_e00(p.reflectance(GRID_NM), truth.reflectance(GRID_NM), method="CIE 1976"),
         "E_white_de00": white_point_delta_e00(p.illuminant(GRID_NM), truth.illuminant(GRID_NM)),
         "E_smoothed": smoothed_angle_deg(p.illuminant(GRID_NM), truth.illuminant(GRID_NM)),
         "new_view": rel_rmse(it, ie),
@@ -230,7 +237,7 @@ def cases(quick=False):
 
 COLUMNS = [("case", None), ("γ err %", "gamma_err"), ("γ err classical %", "gamma_err_classical"), ("n err", "n_err"),
            ("S RMSE", "S_rmse"), ("αS err %", "aS_err"),
-           ("body ΔE00", "body_de00"), ("β err %", "beta_err"), ("E angle °", "E_angle"),
+           ("body ΔE00", "body_de00"), ("body ΔE*ab", "body_de76"), ("β err %", "beta_err"), ("E angle °", "E_angle"),
            ("E smoothed °", "E_smoothed"), ("E white ΔE00", "E_white_de00"), ("re-render %", "rerender"),
            ("new view+light %", "new_view"), ("new illuminant %", "new_illuminant"), ("camera", "camera"),
            ("determined", "determined"),
@@ -248,7 +255,7 @@ def fmt(key, v):
         return f"{100 * v:.2f}"
     if key == "time_s":
         return f"{v:.1f}"
-    return f"{v:.3f}" if key not in ("E_angle", "E_smoothed", "body_de00", "E_white_de00") else f"{v:.2f}"
+    return f"{v:.3f}" if key not in ("E_angle", "E_smoothed", "body_de00", "body_de76", "E_white_de00") else f"{v:.2f}"
 
 
 def main(argv=None):

@@ -281,9 +281,10 @@ def shape_rmse(estimate, truth, mask=_VISIBLE):
     return float(np.sqrt(np.mean((k * np.asarray(estimate, float)[mask] - np.asarray(truth, float)[mask]) ** 2)))
 
 
-def body_colour_delta_e00(estimate, truth, illuminant=None):
-    """CIEDE2000 between the colours of two reflectances (the estimate best-scaled to the truth) under an
-    illuminant (default CIE D65), CIE 1931 2° observer, white = the illuminant's own XYZ (Y = 100)."""
+def body_colour_delta_e00(estimate, truth, illuminant=None, *, method="CIE 2000"):
+    """CIEDE2000 (or another ``colour.delta_E`` ``method``, e.g. ``"CIE 1976"`` for ΔE*ab) between the colours of
+    two reflectances (the estimate best-scaled to the truth) under an illuminant (default CIE D65), CIE 1931 2°
+    observer, white = the illuminant's own XYZ (Y = 100)."""
     import colour
 
     if illuminant is None:
@@ -302,4 +303,4 @@ def body_colour_delta_e00(estimate, truth, illuminant=None):
         return colour.XYZ_to_Lab(xyz, colour.XYZ_to_xy(white))
 
     return float(colour.delta_E(lab(k * np.asarray(estimate, float)), lab(np.asarray(truth, float)),
-                                method="CIE 2000"))
+                                method=method))
