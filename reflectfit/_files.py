@@ -7,7 +7,7 @@ from pathlib import Path
 
 from .errors import InputError
 
-__all__ = ["atomic_path", "require_readable", "ensure_out_dir"]
+__all__ = ["atomic_path", "require_readable", "ensure_out_dir", "read_csv_rows"]
 
 
 @contextlib.contextmanager
@@ -51,3 +51,18 @@ def ensure_out_dir(path):
     except OSError as exc:
         raise InputError(f"{path}: cannot create output directory ({exc.strerror})") from None
     return p
+
+
+def read_csv_rows(path, what):
+    """The non-empty, non-comment (``#``) rows of a CSV file, or a one-line :class:`InputError` naming ``what``."""
+    import csv
+
+    require_readable(path, what)
+    try:
+        with open(path, newline="") as fh:
+            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(f"{path}: cannot read {what} ({exc})") from None
+    if not rows:
+        raise InputError(f"{path}: empty {what}")
+    return rows

@@ -5,11 +5,10 @@ Inside Mitsuba, spectra are put on :data:`GRID_NM` (Mitsuba's spectral range, 36
 constant beyond their ends.
 """
 
-import csv
 
 import numpy as np
 
-from ._files import require_readable
+from ._files import read_csv_rows
 from .errors import InputError
 
 __all__ = [
@@ -75,14 +74,7 @@ def resample(wavelengths_nm, values, grid=GRID_NM):
 
 def read_spd_csv(path):
     """Read a spectral distribution CSV (SPEC §3: header ``wavelength,value``)."""
-    require_readable(path, "spectral distribution file")
-    try:
-        with open(path, newline="") as fh:
-            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot read spectral distribution ({exc})") from None
-    if not rows:
-        raise InputError(f"{path}: empty spectral distribution file")
+    rows = read_csv_rows(path, "spectral distribution file")
     header = [h.strip().lower() for h in rows[0]]
     if len(header) < 2 or header[0] != "wavelength":
         raise InputError(f"{path}: header must be 'wavelength,value'")

@@ -4,45 +4,30 @@ from pathlib import Path
 
 from ..errors import InputError
 
-__all__ = ["positive_int", "positive_float", "nonneg_float", "check_out_path", "distance_to_object"]
+__all__ = ["positive_int", "nonneg_int", "positive_float", "nonneg_float", "check_out_path", "distance_to_object"]
 
 
-def positive_int(text):
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
-    if v <= 0:
-        raise argparse.ArgumentTypeError(f"'{text}' must be > 0")
-    return v
-
-
-def positive_float(text):
+def _argument(convert, ok, requirement, kind):
+    """An argparse ``type``: ``convert`` the text, then require ``ok(value)`` (one-line message otherwise)."""
     import argparse
     import math
 
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not (v > 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"'{text}' must be a finite number > 0")
-    return v
+    def parse(text):
+        try:
+            value = convert(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"'{text}' is not {kind}") from None
+        if not (ok(value) and math.isfinite(value)):
+            raise argparse.ArgumentTypeError(f"'{text}' must be {requirement}")
+        return value
+
+    return parse
 
 
-def nonneg_float(text):
-    import argparse
-    import math
-
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not a number") from None
-    if not (v >= 0 and math.isfinite(v)):
-        raise argparse.ArgumentTypeError(f"'{text}' must be a finite number >= 0")
-    return v
+positive_int = _argument(int, lambda v: v > 0, "> 0", "an integer")
+nonneg_int = _argument(int, lambda v: v >= 0, ">= 0", "an integer")
+positive_float = _argument(float, lambda v: v > 0, "a finite number > 0", "a number")
+nonneg_float = _argument(float, lambda v: v >= 0, "a finite number >= 0", "a number")
 
 
 def check_out_path(path, suffixes):

@@ -10,7 +10,7 @@ DIR/regions.png and DIR/report.md (see :mod:`reflectfit.pipeline.report`); progr
 
 import sys
 
-from ._common import positive_float, positive_int
+from ._common import nonneg_int, positive_float, positive_int
 
 __all__ = ["add_parser", "run"]
 
@@ -39,18 +39,6 @@ def add_parser(sub):
     p.add_argument("--seed", type=int, default=1, help="seed of the refinement renders")
     p.set_defaults(func=run)
     return p
-
-
-def nonneg_int(text):
-    import argparse
-
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not an integer") from None
-    if v < 0:
-        raise argparse.ArgumentTypeError(f"'{text}' must be >= 0")
-    return v
 
 
 def run(args):

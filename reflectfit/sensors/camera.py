@@ -12,12 +12,11 @@ The built-in default camera models the seed's system, a monochrome CCD behind si
 c_k(λ) = QE(λ) · T_k(λ), tabulated every 5 nm from 380 to 780 nm. Band names are ``F420`` … ``F665``.
 """
 
-import csv
 from dataclasses import dataclass
 
 import numpy as np
 
-from .._files import atomic_path, require_readable
+from .._files import atomic_path, read_csv_rows
 from ..errors import InputError
 
 __all__ = ["Camera", "default_camera", "xyz_camera", "ccd_quantum_efficiency", "MITSUBA_RANGE_NM"]
@@ -108,14 +107,7 @@ class Camera:
     @classmethod
     def from_csv(cls, path):
         """Read a camera CSV (SPEC §2: header ``wavelength,NAME1,NAME2,...``, wavelengths increasing)."""
-        require_readable(path, "camera file")
-        try:
-            with open(path, newline="") as fh:
-                rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(f"{path}: cannot read camera file ({exc})") from None
-        if not rows:
-            raise InputError(f"{path}: empty camera file")
+        rows = read_csv_rows(path, "camera file")
         header = [h.strip() for h in rows[0]]
         if header[0].lower() != "wavelength" or len(header) < 2:
             raise InputError(f"{path}: header must be 'wavelength,NAME1,NAME2,...'")
