@@ -64,6 +64,8 @@ def bench_illuminants(camera, draws, rng):
                           il.white_point_delta_e00(en, E)))
         n = np.mean(noisy, axis=0)
         label = est.candidates[0][0]
+        if est.family == "led" and label != "led":      # a measured pc-LED winner handed over to the LED model
+            label = f"led (for {label})"
         label = label if len(label) <= 48 else label[:45] + "…"
         print(f"| {name} | {label} | {ang:.2f} | {sm:.2f} | {de:.2f} | {'yes' if ok else 'no'} | {n[0]:.2f} "
               f"| {n[1]:.2f} | {n[2]:.2f} |")

@@ -33,10 +33,11 @@ def _truth(name):
 
 
 SMOOTH = ["A", "D50", "D65", "D75"]
-LEDS_MET = ["LED-B2"]
-LEDS_NOT_MET = {"LED-B1": 2.9, "LED-B3": 4.1, "LED-B4": 2.9, "LED-B5": 2.1}
-LINES_MET = ["FL1", "FL2", "FL3", "FL4", "FL5", "FL6", "FL10", "FL11", "FL12", "HP1"]
-LINES_NOT_MET = ["FL7", "FL8", "FL9", "HP2", "HP3", "HP4", "HP5"]
+LEDS_MET = ["LED-B1", "LED-B2", "LED-B4"]
+LEDS_NOT_MET = {"LED-B3": 2.9, "LED-B5": 2.2}            # measured spectral angle, degrees
+LINES_MET = ["FL1", "FL2", "FL3", "FL4", "FL5", "FL6", "FL10", "FL11", "FL12", "HP1", "HP3"]
+LINES_NOT_MET = {"FL7": (1.33, 1.25), "FL8": (1.13, 0.63), "FL9": (3.65, 3.64),   # measured white ΔE00,
+                 "HP2": (1.70, 1.04), "HP4": (1.03, 5.54), "HP5": (2.58, 3.30)}    # smoothed angle °
 
 
 def test_held_out_spectra_are_not_candidates():
@@ -83,12 +84,13 @@ def test_line_spectra(name, camera, A):
     assert il.smoothed_angle_deg(e, E) <= 3.0
 
 
-@pytest.mark.parametrize("name", LINES_NOT_MET)
+@pytest.mark.parametrize("name", sorted(LINES_NOT_MET))
 def test_line_spectra_not_yet_within_target(name, camera, A):
     E = _truth(name)
     e = il.estimate_illuminant(A @ E, camera).spectrum.values
     de, sm = il.white_point_delta_e00(e, E), il.smoothed_angle_deg(e, E)
-    assert de <= 6.0 and sm <= 7.0                      # regression bound
+    de0, sm0 = LINES_NOT_MET[name]
+    assert de <= de0 + 0.5 and sm <= sm0 + 0.5          # regression bound on the measured values
     if de > 1.0 or sm > 3.0:
         pytest.xfail(f"{name}: white point ΔE00 {de:.2f}, smoothed angle {sm:.2f}° (targets 1, 3°)")
 

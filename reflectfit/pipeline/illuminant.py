@@ -12,10 +12,13 @@ physically parameterised families and measured spectra the member that best expl
     CIE daylight on the daylight locus, CCT 4000–25000 K (``colour.temperature.CCT_to_xy_CIE_D`` and
     ``colour.sd_CIE_illuminant_D_series``; CIE 015:2018 §4.1).
 ``led``
-    Phosphor-converted white LEDs, a parametric model written for this project: a blue InGaN emission
-    (a sech² line of centre 430–480 nm) plus a broad phosphor band (a Gaussian with different widths below
-    and above its peak at 500–650 nm), 6 parameters; the fit is regularised towards physically typical values
-    (not fitted to any test spectrum) so that six band values can fix it.
+    Phosphor-converted white LEDs, a model written for this project: a blue InGaN emission (a sech² line of
+    centre 430–480 nm, width and height free) plus a phosphor band ``Φ̄ + Σ_j c_j σ_j φ_j`` whose mean and
+    three principal components are learnt from the phosphor emission of the held-in measured pc-LEDs
+    (TM-30 "LED Phosphor" lamps, ``PHOS-*``, ``Phosphor LED YAG``, ``Luxeon WW 2880``;
+    :func:`_phosphor_basis`), 6 parameters; the fit is regularised towards physically typical values (blue
+    line) and the held-in statistics (phosphor), not fitted to any test spectrum, so that six band values can
+    fix it.
 ``mixture``
     Non-negative mixtures of two of the 16 best-fitting measured spectra of the same lamp technology
     (LED, fluorescent, discharge, filament, other; one extra parameter): lamps
@@ -46,10 +49,15 @@ Selection
     ``p`` the number of free shape parameters (0 for a measured spectrum, 1 for Planck, daylight and a
     mixture, 6 for the LED model), ``m`` the number of members of a discrete family (measured spectra, pairs)
     and ``σ² = noise² + MODEL_ERROR²`` (:data:`MODEL_ERROR`: how well even the right family can explain band
-    values), so noisier data prefer simpler candidates.  The winner is then refined by a low-order smooth
-    multiplicative correction ``E = E0 · Σ_j a_j P_j(x)`` (Legendre polynomials ``P_j`` of the wavelength
-    mapped to −1..1, degree 3 by default, ridge-regularised) which corrects its colour without adding
-    spectral detail the bands cannot see.
+    values), so noisier data prefer simpler candidates.  The LED model's score also carries its prior
+    distance ``Σ z²`` (``−2 ln`` of its Gaussian parameter prior), so that it cannot mimic a line spectrum
+    with atypical parameters for free.  When the best candidate is a measured phosphor-converted LED (or a
+    mixture whose larger member is one) and the LED model's parameters are typical of its prior (``Σ z²`` at
+    most the 95 % quantile of χ²₆), the LED model is used instead: the measured lamps say which technology
+    it is, and within it the continuous model interpolates better than one or two lamps.  The winner is then
+    refined by a low-order smooth multiplicative correction ``E = E0 · Σ_j a_j P_j(x)`` (Legendre polynomials
+    ``P_j`` of the wavelength mapped to −1..1, degree 3 by default, ridge-regularised) which corrects its
+    colour without adding spectral detail the bands cannot see.
 
 Also defined: :func:`illuminant_refinement_basis` (a linear basis around an estimate for later autodiff
 refinement), and the evaluation helpers :func:`spectral_angle_deg`, :func:`white_point_delta_e00`,
@@ -107,6 +115,13 @@ _MIXTURE_POOL = 16
 
 #: Ridge weight of the smooth correction's non-constant Legendre coefficients.
 _RIDGE = 0.05
+
+#: Weight of the LED model's Gaussian parameter prior against the unit-norm band residual.
+_LED_PRIOR_WEIGHT = 0.003
+
+#: A measured pc-LED winner is replaced by the LED model when the model's prior distance ``Σ z²`` is at most
+#: this (the 95 % quantile of χ² with 6 degrees of freedom: parameters typical of the prior).
+_LED_PRIOR_Z2_MAX = 12.6
 
 _VISIBLE = (GRID_NM >= 400.0) & (GRID_NM <= 700.0)
 
@@ -210,26 +225,90 @@ def _daylight(cct_K):
     return (1 - f) * table[i] + f * table[i + 1]
 
 
-#: LED model parameters: name, prior mean, prior sd, lower, upper (nm, or relative amplitude).  The prior is
-#: physical, not fitted to any test spectrum: InGaN blue emission peaking at 440–460 nm with a FWHM of about
-#: 20–25 nm (sech² width ≈ FWHM / 1.763); a broad phosphor band (Ce:YAG-like and warmer blends) peaking at
-#: 550–610 nm, wider on its long-wavelength side.
+#: LED model parameters: name, prior mean, prior sd, lower, upper.  The blue line's prior is physical, not
+#: fitted to any test spectrum: InGaN emission peaking at 440–460 nm with a FWHM of about 20–25 nm (sech² width
+#: ≈ FWHM / 1.763); its height is relative to the peak of the mean phosphor band.  The phosphor coefficients
+#: ``c_j`` are in units of their standard deviation over the held-in measured pc-LEDs (prior N(0, 1)).
 _LED_PARAMS = (
     ("blue_peak_nm", 450.0, 8.0, 430.0, 480.0),
     ("blue_width_nm", 13.0, 3.0, 5.0, 25.0),
-    ("blue_ratio", 1.0, 1.5, 0.02, 20.0),
-    ("phosphor_peak_nm", 570.0, 30.0, 500.0, 650.0),
-    ("phosphor_sigma_short_nm", 50.0, 20.0, 15.0, 120.0),
-    ("phosphor_sigma_long_nm", 65.0, 15.0, 20.0, 150.0),
+    ("blue_ratio", 1.0, 1.5, 0.0, 20.0),
+    ("phosphor_c1", 0.0, 1.0, -5.0, 5.0),
+    ("phosphor_c2", 0.0, 1.0, -5.0, 5.0),
+    ("phosphor_c3", 0.0, 1.0, -5.0, 5.0),
 )
+
+#: Short-wavelength edge (Gaussian σ, nm) given to a measured pc-LED's phosphor band below the valley between
+#: its blue line and its phosphor emission, where the blue line hides it.
+_PHOSPHOR_EDGE_NM = 25.0
+
+
+@lru_cache(maxsize=1)
+def _library_kinds():
+    """Lamp type of each TM-30 library spectrum ("LED Phosphor", "Fluorescent Broadband", …)."""
+    try:
+        with np.load(LIBRARY_PATH) as z:
+            return {str(n): str(t) for n, t in zip(z["names"], z["types"])}
+    except (OSError, KeyError, ValueError):
+        return {}
+
+
+def _is_phosphor_led(name, kind):
+    return kind == "LED Phosphor" or name.startswith("PHOS-") or name in ("Phosphor LED YAG", "Luxeon WW 2880")
+
+
+@lru_cache(maxsize=1)
+def _phosphor_basis():
+    """Mean and principal components of the phosphor emission of the held-in measured phosphor-converted LEDs.
+
+    For each phosphor-converted LED among the default measured candidates (TM-30 "LED Phosphor" lamps and
+    colour-science's ``PHOS-*``, ``Phosphor LED YAG`` and ``Luxeon WW 2880``; the test spectra
+    :data:`HELD_OUT_TEST_SPECTRA` and their near-duplicates are not among them, whatever ``exclude`` an
+    estimate uses) the phosphor band is the spectrum above the valley that follows the blue peak, continued
+    below it by a Gaussian edge of σ :data:`_PHOSPHOR_EDGE_NM`; the bands (unit norm) are reduced to their mean
+    and leading principal components.
+
+    Returns
+    -------
+    mean : ndarray of shape (W,)
+        Mean phosphor band, scaled to peak 1.
+    components : ndarray of shape (3, W)
+        Leading principal components times their standard deviations (same scale as ``mean``).
+    """
+    kinds = _library_kinds()
+    x = GRID_NM
+    bands = []
+    for name, E in measured_candidates().items():
+        if not _is_phosphor_led(name, kinds.get(name, "")):
+            continue
+        blue = (x >= 420.0) & (x <= 480.0)
+        ib = int(np.argmax(np.where(blue, E, -1.0)))
+        after = np.where((x > x[ib]) & (x <= 520.0))[0]
+        iv = int(after[np.argmin(E[after])])
+        ph = E.copy()
+        below = x < x[iv]
+        ph[below] = E[iv] * np.exp(-0.5 * ((x[below] - x[iv]) / _PHOSPHOR_EDGE_NM) ** 2)
+        ph = np.minimum(ph, E)
+        if ph.max() <= 0 or (E - ph).max() < 0.02 * E.max():
+            continue                                   # no distinct blue line: not a blue-pumped pc-LED
+        bands.append(ph / np.linalg.norm(ph))
+    P = np.array(bands)
+    mean = P.mean(axis=0)
+    _, S, Vt = np.linalg.svd(P - mean, full_matrices=False)
+    n = len(_LED_PARAMS) - 3
+    sd = S[:n] / np.sqrt(len(P) - 1)
+    scale = mean.max()
+    return mean / scale, (Vt[:n] * sd[:, None]) / scale
 
 
 def _led(p):
-    """Phosphor-converted white LED on GRID_NM: a sech² blue line plus an asymmetric Gaussian phosphor band."""
-    lb, wb, r, lp, sl, sr = p
-    x = GRID_NM
-    s = np.where(x < lp, sl, sr)
-    return r / np.cosh((x - lb) / wb) ** 2 + np.exp(-0.5 * ((x - lp) / s) ** 2)
+    """Phosphor-converted white LED on GRID_NM: a sech² InGaN line plus a phosphor band learnt from LEDs.
+
+    ``E = r sech²((λ − λ_b) / w_b) + Φ̄(λ) + Σ_j c_j σ_j φ_j(λ)`` with Φ̄, σ_j φ_j from :func:`_phosphor_basis`.
+    """
+    lb, wb, r, *c = p
+    mean, comps = _phosphor_basis()
+    return r / np.cosh((GRID_NM - lb) / wb) ** 2 + mean + np.asarray(c) @ comps
 
 
 def _fit_one_parameter(shape_fn, A, s, lo_K, hi_K):
@@ -246,6 +325,24 @@ def _fit_one_parameter(shape_fn, A, s, lo_K, hi_K):
     return 1e6 / m
 
 
+def _led_prior_z2(p):
+    """Squared Mahalanobis distance of LED parameters ``p`` from the prior mean (−2 ln prior + const)."""
+    mu = np.array([q[1] for q in _LED_PARAMS])
+    sd = np.array([q[2] for q in _LED_PARAMS])
+    return float(np.sum(((np.asarray(p) - mu) / sd) ** 2))
+
+
+def _is_measured_pc_led(family, params):
+    """Whether a measured candidate, or a mixture's larger member, is a blue-pumped phosphor-converted LED."""
+    if family == "measured":
+        name = params["name"]
+    elif family == "mixture":
+        name = params["names"][int(np.argmax(params["weights"]))]
+    else:
+        return False
+    return _is_phosphor_led(name, _library_kinds().get(name, ""))
+
+
 def _fit_led(A, s):
     """LED model parameters: band residual plus a weak Gaussian prior on the parameters (least squares)."""
     from scipy.optimize import least_squares
@@ -255,7 +352,7 @@ def _fit_led(A, s):
     lo = np.array([p[3] for p in _LED_PARAMS])
     hi = np.array([p[4] for p in _LED_PARAMS])
     sn = s / np.linalg.norm(s)
-    prior_weight = 0.01
+    prior_weight = _LED_PRIOR_WEIGHT
 
     def resid(p):
         e = _led(p)
@@ -265,12 +362,11 @@ def _fit_led(A, s):
 
     best = None
     for ratio in (0.3, 1.0, 3.0):
-        for peak in (550.0, 590.0):
-            x0 = mu.copy()
-            x0[2], x0[3] = ratio, peak
-            sol = least_squares(resid, x0, bounds=(lo, hi), x_scale=sd)
-            if best is None or sol.cost < best.cost:
-                best = sol
+        x0 = mu.copy()
+        x0[2] = ratio
+        sol = least_squares(resid, x0, bounds=(lo, hi), x_scale=sd)
+        if best is None or sol.cost < best.cost:
+            best = sol
     return best.x
 
 
@@ -507,10 +603,10 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
 
     tried = []   # (score, residual, family, params, shape)
 
-    def add(family, params, e, n_params, label, n_choices=1):
+    def add(family, params, e, n_params, label, n_choices=1, prior=0.0):
         _, r = _fit_scale(A, e, s)
         K = s.size
-        score = K * r ** 2 / sigma2 + n_params * np.log(K) + CHOICE_WEIGHT * np.log(n_choices)
+        score = K * r ** 2 / sigma2 + n_params * np.log(K) + CHOICE_WEIGHT * np.log(n_choices) + prior
         tried.append((score, r, family, params, e, label))
 
     def add_mixtures(measured):
@@ -544,7 +640,9 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
     if "led" in families:
         p = _fit_led(A, s)
         e = _led(p)
-        add("led", {name: float(v) for (name, *_), v in zip(_LED_PARAMS, p)}, e / e.max(), len(p), "led")
+        led_z2 = _led_prior_z2(p)
+        add("led", {name: float(v) for (name, *_), v in zip(_LED_PARAMS, p)}, e / e.max(), len(p), "led",
+            prior=led_z2)
     if "measured" in families:
         measured = measured_candidates(tuple(exclude))
         for name, e in measured.items():
@@ -553,6 +651,10 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
 
     tried.sort(key=lambda row: row[0])
     _, _, family, params, e0, _ = tried[0]
+    if "led" in families and _is_measured_pc_led(family, params) and led_z2 <= _LED_PRIOR_Z2_MAX:
+        # the measured winner says "phosphor-converted LED"; within that technology the continuous LED model
+        # (whose phosphor is learnt from the same held-in lamps) interpolates better than one or two lamps
+        _, _, family, params, e0, _ = next(row for row in tried if row[2] == "led")
     a = _smooth_correction(A, e0, s, int(correction_degree))
     e = e0 * (_legendre_factors(a.size - 1) @ a)
     e = np.maximum(e, 0.0)
