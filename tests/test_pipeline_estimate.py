@@ -10,7 +10,9 @@ Truth captures are rendered at 2048 spp (Mitsuba's spectral Monte Carlo noise is
 * re-render relative RMSE ≤ 1 % / 2 % over the fitted pixels, where the estimate and the truth are rendered
   with the same seed and spp (common random numbers: the renderer's own noise cancels, so this measures the
   difference between the two models);
-* n within 0.02 from two captures with the light moved (θQ at the highlight ≈ 15° and ≈ 50°).
+* n within 0.02 from two captures with the light moved (θQ at the highlight ≈ 15° and ≈ 50°);
+* on scenes/vase.xml (path integrator, interreflections) the classical estimate alone, after the
+  indirect-light correction, within the same tolerances, and the illuminant within 2° of spectral angle.
 
 The test scenes carry the true illuminant on their point emitter, so the scale convention (E at the scene
 file's luminance) makes β comparable with the truth too.
@@ -36,6 +38,7 @@ from reflectfit.spectra import GRID_NM, Spectrum, named_illuminant
 from cli_helpers import REPO, assert_one_line_error, run_cli
 
 SPHERE = REPO / "scenes" / "sphere.xml"
+VASE = REPO / "scenes" / "vase.xml"
 SIZE = {"width": 64, "height": 48}
 VIS = (GRID_NM >= 400) & (GRID_NM <= 700)
 L1, L3 = (3, 2.5, 5), (6, 1, -1)
@@ -70,6 +73,26 @@ def scene_file(path, *, light=L1, illum=None, size=SIZE, extra=None):
             em.append(ET.fromstring('<spectrum name="intensity" value="100"/>'))
     if extra:
         root.append(ET.fromstring(extra))
+    path.write_text(ET.tostring(root, encoding="unicode"))
+    return path
+
+
+def vase_file(path, *, light=(2.5, 3, 5), illum=None, size=SIZE):
+    """scenes/vase.xml (path integrator, 3 bounces) at ``size`` with the light at ``light`` and intensity
+    ``illum``, written to ``path`` (the mesh's file name made absolute)."""
+    root = ET.parse(VASE).getroot()
+    for el in root:
+        if el.tag == "default" and el.get("name") in size:
+            el.set("value", str(size[el.get("name")]))
+    for el in root.iter("string"):
+        if el.get("name") == "filename":
+            el.set("value", str((VASE.parent / el.get("value")).resolve()))
+    for em in root.iter("emitter"):
+        for child in list(em):
+            if child.get("name") in ("position", "intensity"):
+                em.remove(child)
+        em.append(ET.fromstring(f'<point name="position" x="{light[0]}" y="{light[1]}" z="{light[2]}"/>'))
+        em.append(ET.fromstring(spectrum_xml("intensity", illum)))
     path.write_text(ET.tostring(root, encoding="unicode"))
     return path
 
@@ -327,6 +350,49 @@ def test_progress_display():
     quiet = io.StringIO()
     Progress(quiet)("geometric", 0.5)                 # not a terminal: nothing
     assert quiet.getvalue() == ""
+
+
+def test_render_indirect_is_the_interreflected_light(tmp_path, camera):
+    """render_indirect: None where the integrator renders direct light only (sphere.xml: ``direct``); on the
+    vase (``path``, max_depth 3) the render minus its own direct part with the same seed — non-negative up to
+    float rounding (the two share the direct light's samples) and a few per cent of the object's signal."""
+    from reflectfit.pipeline.refine import interreflection_depth, render_indirect
+
+    truth = truth_params("bluish green", "D65")
+    sphere = load_scene(scene_file(tmp_path / "sphere.xml", illum=truth.illuminant), camera)
+    assert interreflection_depth(sphere) is None and render_indirect(sphere, truth) is None
+    vase = load_scene(vase_file(tmp_path / "vase.xml", illum=truth.illuminant), camera)
+    assert interreflection_depth(vase) == 3
+    ind = render_indirect(vase, truth, spp=64, seed=3)
+    full = render_bands(reload_with_params(vase, truth), spp=64, seed=3)
+    assert ind.shape == full.shape and ind.min() > -1e-4 * ind.max()
+    share = float(ind.sum() / full.sum())
+    assert 0.005 < share < 0.1
+
+
+def test_interreflections_are_corrected_in_the_classical_fit(tmp_path, camera):
+    """The classical model holds direct light only; on the vase (path integrator, interreflections) fitting the
+    capture as it is biases γ by ≈ −14 % and the illuminant's colour; the indirect-light correction (fit the
+    capture minus the interreflected light rendered from the previous estimate, three steps) brings the classical
+    estimate alone — no refinement — within the noise-free tolerances."""
+    truth = truth_params("bluish green", "D65")
+    path = vase_file(tmp_path / "vase.xml", illum=truth.illuminant)
+    img = capture(path, camera, truth)
+    raw = estimate([img], [str(path)], camera, progress=False, refine_iterations=0, indirect_iterations=0)
+    assert raw.classical.gamma < 0.95 * truth.gamma           # the bias the correction removes
+    r = estimate([img], [str(path)], camera, progress=False, refine_iterations=0)
+    p = r.classical
+    log = p.extra["diagnostics"]["indirect_correction"]["log"]
+    assert len(log) == 3 and all(0.005 < entry["indirect_share"][0] < 0.1 for entry in log)
+    assert p.gamma == pytest.approx(truth.gamma, rel=0.01)
+    assert shape_rmse(p.reflectance, truth.reflectance) <= 0.03
+    e, t = p.illuminant(GRID_NM)[VIS], truth.illuminant(GRID_NM)[VIS]
+    assert math.degrees(math.acos(min(1.0, float(e @ t) / (np.linalg.norm(e) * np.linalg.norm(t))))) <= 2.0
+    assert rerender_error(r, truth) <= 0.01
+    # scenes without interreflections are not touched
+    sphere = scene_file(tmp_path / "sphere.xml", illum=truth.illuminant)
+    rs = estimate([capture(sphere, camera, truth)], [str(sphere)], camera, progress=False, refine_iterations=0)
+    assert "indirect_correction" not in rs.classical.extra["diagnostics"] and "indirect" not in rs.timings
 
 
 # -- bad input (API) -------------------------------------------------------------------------------------------

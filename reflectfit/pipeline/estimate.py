@@ -13,7 +13,24 @@ Stages (each result is kept on :class:`EstimateResult` so that tests can inspect
    with the band values x_k = α ∫E S c_k and y_k = β ∫E c_k;
 5. **spectra** — E(λ) from y (:func:`.illuminant.estimate_illuminant`), S(λ) and α from x
    (:func:`.reflectance.estimate_reflectance`);
+   on a scene whose integrator renders interreflections (``path`` with ``max_depth`` > 2, e.g. scenes/vase.xml),
+   4–5 are repeated :data:`INDIRECT_ITERATIONS` times on the captures minus the interreflected light of the
+   current estimate (**indirect-light correction**, below);
 6. **refine** — :func:`.refine.refine`: all parameters together by differentiable rendering.
+
+Indirect-light correction
+-------------------------
+The model of stage 4 holds direct light from the point sources only. On a concave object the captured
+light also holds interreflections, mostly body-coloured; fitted as they are, they go into x and y and pull γ
+(measured on scenes/vase.xml at 96×72, bluish green under D65: 1.8 % of the fitted pixels' signal is
+interreflected, and γ comes out −13 %, the band values y off by up to 11 % — hence an illuminant 24° off in
+spectral angle, still 5.6° after 160 refinement iterations — and S's shape RMSE 0.06). The correction is a fixed point: render the current
+estimate through the plugin with the scene's own integrator and with the same integrator at ``max_depth`` 2
+(direct light only) with the same seed (:func:`.refine.render_indirect`), subtract the difference from the
+captures and redo stages 4–5. The indirect light is a small part of the signal and depends smoothly on the
+parameters, so the error contracts by a factor of 0.05–0.3 per step (measured on the vase; three steps: γ
+within 0.5 % of the fit to the capture minus the truth's own interreflections), at two renders of
+:data:`INDIRECT_SPP` spp per step (the first a quarter). Scenes with the ``direct`` integrator are not touched.
 
 Scale convention (SPEC §3: only α·S·E and β·E are seen)
 -------------------------------------------------------
@@ -34,9 +51,14 @@ from ..errors import InputError
 from ..params import ModelParams
 from ..spectra import GRID_NM, Spectrum, luminance
 
-__all__ = ["EstimateResult", "estimate", "load_inputs", "Progress", "STAGES"]
+__all__ = ["EstimateResult", "estimate", "load_inputs", "Progress", "STAGES", "INDIRECT_ITERATIONS", "INDIRECT_SPP"]
 
 STAGES = ("scenes", "geometry", "regions", "geometric", "spectra", "refine")
+#: Steps of the indirect-light correction of the classical fit (scenes with interreflections only).
+INDIRECT_ITERATIONS = 3
+#: Samples per pixel of each of the two renders per step of the indirect-light correction (the first step's
+#: Monte Carlo noise, like its other errors, is damped by the later steps: it gets a quarter).
+INDIRECT_SPP = 256
 
 
 class Progress:
@@ -192,7 +214,8 @@ def load_inputs(capture_paths, scene_paths, camera):
 
 
 def estimate(captures, scenes, camera, *, saturation=None, mask=None, progress=None, subsamples=3,
-             refine_iterations=None, refine_spp=None, seed=1, capture_names=None, illuminant_exclude=None):
+             refine_iterations=None, refine_spp=None, seed=1, capture_names=None, illuminant_exclude=None,
+             indirect_iterations=None):
     """Estimate the spectral Torrance–Sparrow parameters from one or several captures.
 
     Parameters
@@ -212,14 +235,16 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, progress=N
     subsamples : int
         s × s sub-pixel rays per pixel for the geometry (box filter).
     refine_iterations, refine_spp : int, optional
-        Autodiff refinement iterations (0: skip) and spp (defaults of :mod:`.refine`; twice the iterations when
-        a scene uses the ``path`` integrator, whose interreflections the classical fit does not model).
+        Autodiff refinement iterations (0: skip) and spp (defaults of :mod:`.refine`).
     seed : int
         Seed of the refinement's renders.
     capture_names : list of str, optional
         Names for messages (file names).
     illuminant_exclude : iterable of str, optional
         Passed to :func:`.illuminant.estimate_illuminant` as ``exclude`` (default: its own default).
+    indirect_iterations : int, optional
+        Steps of the indirect-light correction of the classical fit on scenes whose integrator renders
+        interreflections (default :data:`INDIRECT_ITERATIONS`; 0: none). No effect on other scenes.
 
     Returns
     -------
@@ -232,21 +257,21 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, progress=N
     try:
         return _estimate(captures, scenes, camera, saturation=saturation, mask=mask, progress=progress,
                          subsamples=subsamples, refine_iterations=refine_iterations, refine_spp=refine_spp,
-                         seed=seed, capture_names=capture_names, illuminant_exclude=illuminant_exclude)
+                         seed=seed, capture_names=capture_names, illuminant_exclude=illuminant_exclude,
+                         indirect_iterations=INDIRECT_ITERATIONS if indirect_iterations is None
+                         else int(indirect_iterations))
     finally:
         if hasattr(progress, "close"):
             progress.close()
 
 
 def _estimate(captures, scenes, camera, *, saturation, mask, progress, subsamples, refine_iterations, refine_spp,
-              seed, capture_names, illuminant_exclude):
+              seed, capture_names, illuminant_exclude, indirect_iterations):
     """The body of :func:`estimate` (``progress`` already resolved to a callable or ``None``)."""
     from ..scene import LoadedScene, load_scene
     from . import refine as refine_mod
-    from .geometric import ModelWeights, fit_geometric
+    from .geometric import ModelWeights
     from .geometry import pixel_geometry
-    from .illuminant import estimate_illuminant
-    from .reflectance import estimate_reflectance
     from .regions import base_regions, detect_saturation, mark_highlights
 
     def report(stage, frac, msg=""):
@@ -321,87 +346,53 @@ def _estimate(captures, scenes, camera, *, saturation, mask, progress, subsample
             warnings.append(f"{name}: {sat_obj} saturated object pixel(s) are not fitted")
     timings["regions"] = time.perf_counter() - t0
 
-    # 4. geometric fit --------------------------------------------------------------------------------------
-    t0 = time.perf_counter()
+    # 4.–5. geometric fit and spectra (with the indirect-light correction on interreflecting scenes) ----------
     rows = [r.rows(g) for r, g in zip(regions, geometry)]
     weights = [ModelWeights(g, rr) for g, rr in zip(geometry, rows)]
     values = [c[g.pixels[rr, 0], g.pixels[rr, 1]] for c, g, rr in zip(captures, geometry, rows)]
     if all(np.all(w.body() <= 0) for w in weights):
         raise InputError(f"{names[0]}: no fitted pixel is lit by a point light")
-    fit = fit_geometric(weights, values, gamma0=gamma0, n0=n0,
-                        progress=lambda f, m: report("geometric", f, m))
+    lum_ref = _reference_luminance(loaded[0])
+    stage = dict(weights=weights, camera=camera, loaded=loaded, names=names, gamma0=gamma0, n0=n0,
+                 lum_ref=lum_ref, illuminant_exclude=illuminant_exclude, saturation=saturation, regions=regions,
+                 paths=paths, timings=timings, report=report)
+    fit, ill, refl, classical = _classical(values, **stage)
+    interreflecting = [refine_mod.interreflection_depth(s) is not None for s in loaded]
+    indirect_log = []
+    if any(interreflecting) and indirect_iterations > 0:
+        # the classical model holds direct light only: subtract the interreflected light of the current estimate
+        # (rendered through the plugin with the scene's integrator, minus its direct part) from the captures and
+        # fit again — a fixed point that contracts fast, since the indirect light is a small part of the signal
+        # and depends smoothly on the parameters (see the module docstring)
+        for it in range(int(indirect_iterations)):
+            t0 = time.perf_counter()
+            report("geometric", 0.0, f"indirect light {it + 1}/{indirect_iterations}")
+            corrected = []
+            share = []
+            for c, (s, v, g, rr) in enumerate(zip(loaded, values, geometry, rows)):
+                spp_it = INDIRECT_SPP if it > 0 else max(INDIRECT_SPP // 4, 1)
+                ind = refine_mod.render_indirect(s, classical, spp=spp_it, seed=seed + 7 * it + 1000 * c)
+                if ind is None:
+                    corrected.append(v)
+                    continue
+                ind_rows = ind[g.pixels[rr, 0], g.pixels[rr, 1]]
+                share.append(float(np.sum(ind_rows)) / max(float(np.sum(v)), 1e-300))
+                corrected.append(v - ind_rows)
+            timings["indirect"] = timings.get("indirect", 0.0) + time.perf_counter() - t0
+            gamma_before = classical.gamma
+            fit, ill, refl, classical = _classical(corrected, start=fit, **stage)
+            indirect_log.append({"iteration": it + 1, "indirect_share": share, "gamma_before": float(gamma_before),
+                                 "gamma_after": float(classical.gamma)})
+        classical.extra["diagnostics"]["indirect_correction"] = {
+            "iterations": int(indirect_iterations), "spp": INDIRECT_SPP, "log": indirect_log}
     warnings.extend(fit.warnings)
     for r, g, rr, hl in zip(regions, geometry, rows, fit.highlight):
         mark_highlights(r, g, rr, hl)
-    timings["geometric"] = time.perf_counter() - t0
-    report("geometric", 1.0, f"γ = {fit.gamma_rad:.4g} rad")
-
-    # 5. spectra --------------------------------------------------------------------------------------------
-    t0 = time.perf_counter()
-    report("spectra", 0.0, "illuminant")
-    lum_ref = _reference_luminance(loaded[0])
-    x = np.maximum(fit.x, 0.0)
-    y = np.maximum(fit.y, 0.0)
-    if not np.any(x > 0):
-        raise InputError(f"{names[0]}: the fit finds no body reflection (all x_k ≤ 0); the capture does not "
-                         "look like the scene")
-    ill = None
-    illuminant_determined = bool(fit.determined["beta"] and np.any(y > 0))
-    if illuminant_determined:
-        kw = {} if illuminant_exclude is None else {"exclude": tuple(illuminant_exclude)}
-        ill = estimate_illuminant(y, camera, **kw)
-        E_y = ill.spectrum.on_grid(GRID_NM)
-        s = lum_ref / max(luminance(E_y), 1e-300)
-        E = E_y.scaled(s)
-        beta = 1.0 / s
-    else:
-        # no highlight: the illuminant's colour is not seen; the scene file's intensity is assumed
-        E = _scene_illuminant(loaded[0])
-        beta = 0.0
-        warnings.append("the illuminant's spectrum is not determined (no highlight): the scene file's point-emitter "
-                        "intensity is assumed, and β = 0")
-    report("spectra", 0.5, "reflectance")
-    cov_x = fit.cov_block("x")
-    rel_x = np.sqrt(np.maximum(np.diag(cov_x), 0.0)) / np.maximum(x, 1e-300)
-    refl = estimate_reflectance(x, E, camera, noise=float(np.clip(np.median(rel_x), 1e-3, 0.5)))
-    alpha = float(refl.scale)
-    stderr = {"alpha": alpha * _rel_stderr(fit.x, fit.cov_block("x")),
-              "beta": beta * _rel_stderr(fit.y, fit.cov_block("y")) if fit.determined["beta"] else math.nan,
-              "gamma": fit.stderr_gamma if fit.determined["gamma"] else math.nan,
-              "n": fit.stderr_n if fit.determined["n"] else math.nan}
-    determined = {"alpha": True, "beta": bool(fit.determined["beta"]), "gamma": bool(fit.determined["gamma"]),
-                  "n": bool(fit.determined["n"])}
-    extra = {"diagnostics": {
-        "convention": "E scaled to the CIE luminance of the scene file's point-emitter intensity; S level from "
-                      "the reflectance estimator (max <= 1 over 400-700 nm); alpha, beta carry the rest",
-        "gamma_assumed_rad": float(gamma0), "n_assumed": float(n0),
-        "illuminant_determined": illuminant_determined,
-        "illuminant_family": ill.family if ill else None,
-        "illuminant_parameters": _jsonable(ill.parameters) if ill else None,
-        "illuminant_band_residual": float(ill.residual) if ill else None,
-        "reflectance_band_residual": float(refl.residual),
-        "band_values_x": [float(v) for v in fit.x], "band_values_y": [float(v) for v in fit.y],
-        "geometric_rms": float(fit.rms), "residual_sigma": float(fit.sigma),
-        "theta_q_span_deg": float(fit.theta_q_span_deg),
-        "saturation": None if saturation is None else float(saturation),
-        "regions": [r.counts() for r in regions],
-        "captures": names, "scenes": paths,
-    }}
-    classical = ModelParams(alpha=alpha, beta=float(beta), gamma=float(fit.gamma_rad), n=float(fit.n),
-                            reflectance=Spectrum(GRID_NM, refl.spectrum(GRID_NM), name="estimated reflectance"),
-                            illuminant=Spectrum(GRID_NM, E(GRID_NM), name="estimated illuminant"),
-                            stderr=stderr, determined=determined, extra=extra)
-    timings["spectra"] = time.perf_counter() - t0
-    report("spectra", 1.0)
+    determined = dict(classical.determined)
 
     # 6. refinement -----------------------------------------------------------------------------------------
     t0 = time.perf_counter()
-    if refine_iterations is None:
-        # interreflections (a path integrator) are only in the rendered loss, not in the classical fit: the
-        # refinement then has a real bias to remove and gets twice the iterations (vase: γ −13 % → +0.5 %)
-        iters = refine_mod.DEFAULT_ITERATIONS * (2 if any(_has_path_integrator(s) for s in loaded) else 1)
-    else:
-        iters = int(refine_iterations)
+    iters = refine_mod.DEFAULT_ITERATIONS if refine_iterations is None else int(refine_iterations)
     spp = refine_mod.DEFAULT_SPP if refine_spp is None else int(refine_spp)
     report("refine", 0.0, "rendering")
     ref = refine_mod.refine(loaded, captures, [r.fitted for r in regions], camera, classical,
@@ -433,12 +424,80 @@ def _estimate(captures, scenes, camera, *, saturation, mask, progress, subsample
                           capture_names=names)
 
 
-def _has_path_integrator(loaded):
-    """Whether the scene renders with the ``path`` integrator (interreflections)."""
-    import xml.etree.ElementTree as ET
+def _classical(values, *, weights, camera, loaded, names, gamma0, n0, lum_ref, illuminant_exclude, saturation,
+               regions, paths, timings, report, start=None):
+    """Stages 4 (geometric fit) and 5 (spectra) on the fitted pixels' band ``values`` (one array per capture).
 
-    root = ET.fromstring(loaded.xml)
-    return any(el.tag == "integrator" and el.get("type") == "path" for el in root)
+    Returns (GeometricFit, IlluminantEstimate or None, ReflectanceEstimate, ModelParams); the warnings of the
+    geometric fit stay on it; timings accumulate (the stages run again for the indirect-light correction).
+    """
+    from .geometric import fit_geometric
+    from .illuminant import estimate_illuminant
+    from .reflectance import estimate_reflectance
+
+    warnings = []
+    t0 = time.perf_counter()
+    fit = fit_geometric(weights, values, gamma0=gamma0, n0=n0, start=start,
+                        progress=lambda f, m: report("geometric", f, m))
+    timings["geometric"] = timings.get("geometric", 0.0) + time.perf_counter() - t0
+    report("geometric", 1.0, f"γ = {fit.gamma_rad:.4g} rad")
+
+    t0 = time.perf_counter()
+    report("spectra", 0.0, "illuminant")
+    x = np.maximum(fit.x, 0.0)
+    y = np.maximum(fit.y, 0.0)
+    if not np.any(x > 0):
+        raise InputError(f"{names[0]}: the fit finds no body reflection (all x_k ≤ 0); the capture does not "
+                         "look like the scene")
+    ill = None
+    illuminant_determined = bool(fit.determined["beta"] and np.any(y > 0))
+    if illuminant_determined:
+        kw = {} if illuminant_exclude is None else {"exclude": tuple(illuminant_exclude)}
+        ill = estimate_illuminant(y, camera, **kw)
+        E_y = ill.spectrum.on_grid(GRID_NM)
+        s = lum_ref / max(luminance(E_y), 1e-300)
+        E = E_y.scaled(s)
+        beta = 1.0 / s
+    else:
+        # no highlight: the illuminant's colour is not seen; the scene file's intensity is assumed
+        E = _scene_illuminant(loaded[0])
+        beta = 0.0
+        fit.warnings.append("the illuminant's spectrum is not determined (no highlight): the scene file's "
+                            "point-emitter intensity is assumed, and β = 0")
+    report("spectra", 0.5, "reflectance")
+    cov_x = fit.cov_block("x")
+    rel_x = np.sqrt(np.maximum(np.diag(cov_x), 0.0)) / np.maximum(x, 1e-300)
+    refl = estimate_reflectance(x, E, camera, noise=float(np.clip(np.median(rel_x), 1e-3, 0.5)))
+    alpha = float(refl.scale)
+    stderr = {"alpha": alpha * _rel_stderr(fit.x, fit.cov_block("x")),
+              "beta": beta * _rel_stderr(fit.y, fit.cov_block("y")) if fit.determined["beta"] else math.nan,
+              "gamma": fit.stderr_gamma if fit.determined["gamma"] else math.nan,
+              "n": fit.stderr_n if fit.determined["n"] else math.nan}
+    determined = {"alpha": True, "beta": bool(fit.determined["beta"]), "gamma": bool(fit.determined["gamma"]),
+                  "n": bool(fit.determined["n"])}
+    extra = {"diagnostics": {
+        "convention": "E scaled to the CIE luminance of the scene file's point-emitter intensity; S level from "
+                      "the reflectance estimator (max <= 1 over 400-700 nm); alpha, beta carry the rest",
+        "gamma_assumed_rad": float(gamma0), "n_assumed": float(n0),
+        "illuminant_determined": illuminant_determined,
+        "illuminant_family": ill.family if ill else None,
+        "illuminant_parameters": _jsonable(ill.parameters) if ill else None,
+        "illuminant_band_residual": float(ill.residual) if ill else None,
+        "reflectance_band_residual": float(refl.residual),
+        "band_values_x": [float(v) for v in fit.x], "band_values_y": [float(v) for v in fit.y],
+        "geometric_rms": float(fit.rms), "residual_sigma": float(fit.sigma),
+        "theta_q_span_deg": float(fit.theta_q_span_deg),
+        "saturation": None if saturation is None else float(saturation),
+        "regions": [r.counts() for r in regions],
+        "captures": names, "scenes": paths,
+    }}
+    classical = ModelParams(alpha=alpha, beta=float(beta), gamma=float(fit.gamma_rad), n=float(fit.n),
+                            reflectance=Spectrum(GRID_NM, refl.spectrum(GRID_NM), name="estimated reflectance"),
+                            illuminant=Spectrum(GRID_NM, E(GRID_NM), name="estimated illuminant"),
+                            stderr=stderr, determined=determined, extra=extra)
+    timings["spectra"] = timings.get("spectra", 0.0) + time.perf_counter() - t0
+    report("spectra", 1.0)
+    return fit, ill, refl, classical
 
 
 def _scene_illuminant(loaded):

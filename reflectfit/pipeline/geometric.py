@@ -27,9 +27,10 @@ reduces to σ̂² (JᵀJ)⁻¹ for uniform noise but stays right when the noise 
 Monte Carlo noise of a render), as it does most in the highlight.
 
 Limits: the weights hold direct illumination from the point lights only. Interreflections (a concave object
-rendered with the ``path`` integrator, e.g. ``scenes/vase.xml``) are not in them and bias this estimate
-(measured on the vase: γ −13 %); the autodiff refinement (:mod:`.refine`), which renders the scene with its own
-integrator, removes most of that bias.
+rendered with the ``path`` integrator, e.g. ``scenes/vase.xml``) are not in them and bias this estimate when it
+is given the capture as it is (measured on the vase, 96×72: γ −13 %, the interface band values y off by up to
+11 %, hence the illuminant's colour); :func:`reflectfit.pipeline.estimate.estimate` therefore fits the capture
+minus the interreflected light rendered from the previous estimate (``start`` warm-starts those refits).
 
 Determinacy (SPEC §3)
 ---------------------
@@ -207,7 +208,7 @@ def _solve_linear(A, B, Y):
     return coef[0], coef[1], Y - M @ coef
 
 
-def fit_geometric(weights, values, *, gamma0=0.1, n0=1.5, fit_n=None, progress=None):
+def fit_geometric(weights, values, *, gamma0=0.1, n0=1.5, fit_n=None, progress=None, start=None):
     """Fit γ (and n) by variable projection over all pixels and bands of one or several captures.
 
     Parameters
@@ -225,6 +226,10 @@ def fit_geometric(weights, values, *, gamma0=0.1, n0=1.5, fit_n=None, progress=N
         θQ (typically several captures with the light moved); ``True``: always try; ``False``: never.
     progress : callable, optional
         ``progress(fraction, message)``.
+    start : GeometricFit, optional
+        A previous fit to nearly the same data (the indirect-light correction of :mod:`.estimate` refits after
+        subtracting a small part of the signal): its γ (and n) start the least squares, instead of the grid
+        searches.
 
     Returns
     -------
@@ -251,13 +256,17 @@ def fit_geometric(weights, values, *, gamma0=0.1, n0=1.5, fit_n=None, progress=N
 
     # 1. γ alone at the assumed n: a coarse grid on log γ (the projected residual has local minima far from
     #    the optimum), then least squares
-    grid = np.exp(np.linspace(math.log(GAMMA_BOUNDS_RAD[0] * 2), math.log(GAMMA_BOUNDS_RAD[1] * 0.8), 28))
-    costs = [float(np.sum(projected([math.log(g)]) ** 2)) for g in grid]
     log_lo, log_hi = math.log(GAMMA_BOUNDS_RAD[0]), math.log(GAMMA_BOUNDS_RAD[1])
+    warm = start is not None and start.determined.get("gamma", False)
+    if warm:
+        log_start = min(max(math.log(start.gamma_rad), log_lo), log_hi)
+    else:
+        grid = np.exp(np.linspace(math.log(GAMMA_BOUNDS_RAD[0] * 2), math.log(GAMMA_BOUNDS_RAD[1] * 0.8), 28))
+        costs = [float(np.sum(projected([math.log(g)]) ** 2)) for g in grid]
+        log_start = math.log(grid[int(np.argmin(costs))])
     if progress:
         progress(0.3, "γ grid")
-    res = least_squares(projected, [math.log(grid[int(np.argmin(costs))])], bounds=([log_lo], [log_hi]),
-                        x_scale=[0.1], **ls_options)
+    res = least_squares(projected, [log_start], bounds=([log_lo], [log_hi]), x_scale=[0.1], **ls_options)
     gamma = math.exp(res.x[0])
     fit = _finish(weights, A, Y, gamma, float(n0), False, gamma0=gamma0, n0=n0)
     if progress:
@@ -267,10 +276,13 @@ def fit_geometric(weights, values, *, gamma0=0.1, n0=1.5, fit_n=None, progress=N
     try_n = fit_n is not False and fit.determined["gamma"] and (
         fit_n is True or fit.theta_q_span_deg >= MIN_THETA_Q_SPAN_DEG)
     if try_n:
-        n_grid = np.arange(N_BOUNDS[0] + 0.15, 2.6, 0.1)
-        n_costs = [float(np.sum(projected([res.x[0], nn]) ** 2)) for nn in n_grid]
-        start = [res.x[0], float(n_grid[int(np.argmin(n_costs))])]
-        res2 = least_squares(projected, start, bounds=([log_lo, N_BOUNDS[0]], [log_hi, N_BOUNDS[1]]),
+        if warm and start.fit_n:
+            n_start = float(np.clip(start.n, N_BOUNDS[0], N_BOUNDS[1]))
+        else:
+            n_grid = np.arange(N_BOUNDS[0] + 0.15, 2.6, 0.1)
+            n_costs = [float(np.sum(projected([res.x[0], nn]) ** 2)) for nn in n_grid]
+            n_start = float(n_grid[int(np.argmin(n_costs))])
+        res2 = least_squares(projected, [res.x[0], n_start], bounds=([log_lo, N_BOUNDS[0]], [log_hi, N_BOUNDS[1]]),
                              x_scale=[0.1, 0.1], **ls_options)
         fit2 = _finish(weights, A, Y, math.exp(res2.x[0]), float(res2.x[1]), True, gamma0=gamma0, n0=n0)
         if fit2.determined["n"]:
