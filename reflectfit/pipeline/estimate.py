@@ -29,7 +29,7 @@ estimate through the plugin with the scene's own integrator and with the same in
 (direct light only) with the same seed (:func:`.refine.render_indirect`), subtract the difference from the
 captures and redo stages 4–5. The indirect light is a small part of the signal and depends smoothly on the
 parameters, so the error contracts by a factor of 0.05–0.3 per step (measured on the vase; three steps: γ
-within 0.5 % of the fit to the capture minus the truth's own interreflections), at two renders of
+within 0.6 % of the fit to the capture minus the truth's own interreflections), at two renders of
 :data:`INDIRECT_SPP` spp per step (the first a quarter). Scenes with the ``direct`` integrator are not touched.
 
 Scale convention (SPEC §3: only α·S·E and β·E are seen)
