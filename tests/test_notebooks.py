@@ -37,9 +37,10 @@ def test_notebook_has_no_outputs(path):
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.stem for p in NOTEBOOKS])
 def test_notebook_runs(path, monkeypatch):
-    nbformat = pytest.importorskip("nbformat")
-    nbclient = pytest.importorskip("nbclient")
-    pytest.importorskip("ipykernel")
+    # nbformat, nbclient and ipykernel are test dependencies (pyproject [test]): a missing one is a failure, not a skip
+    import ipykernel  # noqa: F401
+    import nbclient
+    import nbformat
     for key, value in _kernel_env().items():
         monkeypatch.setenv(key, value)
     nb = nbformat.read(path, as_version=4)
