@@ -21,7 +21,7 @@ from ._files import require_readable
 from .errors import InputError
 from .spectra import GRID_NM, Spectrum
 
-__all__ = ["LoadedScene", "load_scene", "bsdf_xml", "spectrum_xml", "render_bands", "OBJECT_ID"]
+__all__ = ["LoadedScene", "load_scene", "put_params", "bsdf_xml", "spectrum_xml", "render_bands", "OBJECT_ID"]
 
 OBJECT_ID = "object"
 
@@ -110,6 +110,25 @@ class LoadedScene:
         return None if shape is None else shape.bsdf()
 
 
+def put_params(root, params=None, *, illuminant=None):
+    """Edit a scene's XML tree in place: ``params`` as a ``torrance_sparrow`` BSDF in place of the BSDF with
+    ``id="object"``, and ``illuminant`` (default ``params.illuminant``) as every point emitter's intensity.
+    Either may be ``None`` (left as it is)."""
+    if params is not None:
+        parent = {c: p for p in root.iter() for c in p}
+        for el in [e for e in root.iter("bsdf") if e.get("id") == OBJECT_ID]:
+            p = parent[el]
+            i = list(p).index(el)
+            p.remove(el)
+            p.insert(i, ET.fromstring(bsdf_xml(params)))
+    intensity = illuminant if illuminant is not None else (params.illuminant if params is not None else None)
+    if intensity is not None:
+        for em in [e for e in root.iter("emitter") if e.get("type") == "point"]:
+            for child in [c for c in em if c.get("name") == "intensity"]:
+                em.remove(child)
+            em.append(ET.fromstring(spectrum_xml("intensity", intensity)))
+
+
 def load_scene(path, camera, params=None, *, illuminant=None, defaults=None, integrator=None):
     """Load a Mitsuba XML scene for the ``camera`` (a :class:`~reflectfit.sensors.Camera`).
 
@@ -151,27 +170,13 @@ def load_scene(path, camera, params=None, *, illuminant=None, defaults=None, int
         raise InputError(f'{path}: no BSDF with id="{OBJECT_ID}" (the object to estimate or render)')
     if len(obj) > 1:
         raise InputError(f'{path}: more than one BSDF with id="{OBJECT_ID}"')
-    parent = {c: p for p in root.iter() for c in p}
-    if params is not None:
-        new = ET.fromstring(bsdf_xml(params))
-        p = parent[obj[0]]
-        idx = list(p).index(obj[0])
-        p.remove(obj[0])
-        p.insert(idx, new)
-    elif obj[0].get("type") != "torrance_sparrow":
+    if params is None and obj[0].get("type") != "torrance_sparrow":
         raise InputError(f'{path}: the BSDF with id="{OBJECT_ID}" must be of type torrance_sparrow')
 
     # -- the lights ----------------------------------------------------------------------------------------
-    points = [el for el in root.iter("emitter") if el.get("type") == "point"]
-    if not points:
+    if not [el for el in root.iter("emitter") if el.get("type") == "point"]:
         raise InputError(f"{path}: no point emitter (<emitter type=\"point\">) in the scene")
-    intensity = illuminant if illuminant is not None else (params.illuminant if params is not None else None)
-    if intensity is not None:
-        for em in points:
-            for child in list(em):
-                if child.get("name") == "intensity":
-                    em.remove(child)
-            em.append(ET.fromstring(spectrum_xml("intensity", intensity)))
+    put_params(root, params, illuminant=illuminant)
 
     # -- the sensor / film ---------------------------------------------------------------------------------
     sensors = [el for el in root.iter("sensor")]

@@ -107,19 +107,10 @@ def reload_with_params(loaded, params, *, differentiable=False, max_depth=None):
     import xml.etree.ElementTree as ET
     from pathlib import Path
 
-    from ..scene import OBJECT_ID, LoadedScene, _load_string_in, bsdf_xml, spectrum_xml
+    from ..scene import LoadedScene, _load_string_in, put_params
 
     root = ET.fromstring(loaded.xml)
-    parent = {c: p for p in root.iter() for c in p}
-    for el in [e for e in root.iter("bsdf") if e.get("id") == OBJECT_ID]:
-        p = parent[el]
-        i = list(p).index(el)
-        p.remove(el)
-        p.insert(i, ET.fromstring(bsdf_xml(params)))
-    for em in [e for e in root.iter("emitter") if e.get("type") == "point"]:
-        for child in [c for c in em if c.get("name") == "intensity"]:
-            em.remove(child)
-        em.append(ET.fromstring(spectrum_xml("intensity", params.illuminant)))
+    put_params(root, params)
     if differentiable:
         for el in root:
             if el.tag == "integrator" and el.get("type") == "path":
