@@ -54,6 +54,9 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
 8. **fill** — texels with ``seen`` = 0 take the spectrum of the nearest seen texel (Euclidean distance in texel
    units, ``scipy.ndimage.distance_transform_edt``; the u seam is not wrapped) and keep ``seen`` = 0.
 
+9. **materials** (optional, ``materials=K``) — the texture is regularised towards K reflectances and per-texel
+   mixing weights, :mod:`.texture_materials`.
+
 **Uniform or textured** (``mode="auto"``): the object is called uniform when at least :data:`UNIFORM_SHARE` of
 the fitted pixels lie in colour clusters (step 3) whose body values differ from the largest cluster's by less
 than :data:`UNIFORM_LOG_DIFF` (RMS over bands of log x); :mod:`reflectfit.commands.estimate`
@@ -139,6 +142,9 @@ class TextureEstimate:
         The merged colour clusters' body band values (geometric means).
     texel_x : array of shape (H, W, K)
         Denoised texel body band values (NaN where not seen).
+    texel_var : array of shape (H, W, K)
+        Noise variance of each texel's pooled body band values before denoising (band units², the inverse of the
+        summed inverse pixel variances; NaN where not seen): the precision :mod:`.texture_materials` weights by.
     noise : tuple (a, b)
         Noise model var(m) = a m + b (capture units).
     rows : list of arrays of int
@@ -150,6 +156,9 @@ class TextureEstimate:
     timings : dict
     warnings : list of str
     diagnostics : dict
+    materials : TextureMaterials or None
+        The K-material regularisation (:func:`.texture_materials.apply_materials`) when asked for; then
+        ``params.reflectance`` is the regularised texture and ``materials.free_texture`` the free one.
     """
 
     params: object
@@ -170,6 +179,8 @@ class TextureEstimate:
     timings: dict = field(default_factory=dict)
     warnings: list = field(default_factory=list)
     diagnostics: dict = field(default_factory=dict)
+    texel_var: np.ndarray = None
+    materials: object = None
 
 
 # -- texture size ------------------------------------------------------------------------------------------------
@@ -486,7 +497,8 @@ class _Footprints:
 def _texels(footprints, xs, vs, size, centres, *, deconvolve=True):
     """Pooled, deconvolved and denoised texel body values (steps 5–6) from each capture's pixel body values
     ``xs`` and variances ``vs`` (lists of (N_c, K), the pixels of ``footprints``): (texel_x (T, K) with NaN where
-    unseen, seen mask (T,), seen fraction (T,), log-noise variances of the seen texels)."""
+    unseen, seen mask (T,), seen fraction (T,), log-noise variances of the seen texels, band-noise variances of
+    the seen texels before denoising)."""
     Wt, Ht = size
     T, K = Wt * Ht, xs[0].shape[1]
     wx, ww, seen = np.zeros((T, K)), np.zeros((T, K)), np.zeros(T)
@@ -498,7 +510,7 @@ def _texels(footprints, xs, vs, size, centres, *, deconvolve=True):
     has = np.all(ww > 0, axis=1)
     texel_x = np.full((T, K), np.nan)
     if not has.any():
-        return texel_x, has, seen, np.zeros((0, K))
+        return texel_x, has, seen, np.zeros((0, K)), np.zeros((0, K))
     full = np.zeros((T, K))
     full[has] = wx[has] / ww[has]
     # deconvolution of the pixels' footprints (SIRT): each pixel sees the mean of the texels under it, so
@@ -517,7 +529,7 @@ def _texels(footprints, xs, vs, size, centres, *, deconvolve=True):
     nz = vt / xt ** 2
     labels = np.argmin(np.sum((z[:, None, :] - centres[None, :, :]) ** 2, axis=2), axis=1)
     texel_x[has] = np.exp(_denoise(z, nz, labels))
-    return texel_x, has, seen, nz
+    return texel_x, has, seen, nz, vt
 
 
 def _denoise(z, nz, labels):
@@ -608,7 +620,7 @@ def _texel_spectra(xt, E, camera, noise_rel):
 
 
 # -- the estimator ---------------------------------------------------------------------------------------------
-def estimate_texture(captures, scenes, camera, **kwargs):
+def estimate_texture(captures, scenes, camera, *, materials=None, **kwargs):
     """Estimate α, β, γ, n, E(λ) and a reflectance texture S(λ; u, v) from capture(s) of a textured object.
 
     Parameters
@@ -636,13 +648,21 @@ def estimate_texture(captures, scenes, camera, **kwargs):
         Names for messages.
     illuminant_exclude : iterable of str, optional
         Passed to :func:`reflectfit.spectral.illuminant.estimate_illuminant`.
+    materials : int, optional
+        Regularise the texture towards this many material reflectances
+        (:func:`.texture_materials.apply_materials`); ``None``: the free texture.
 
     Returns
     -------
     TextureEstimate
     """
+    from .texture_materials import apply_materials, check_count
+
+    if materials is not None:
+        check_count(materials)
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        return _estimate_texture(captures, scenes, camera, **kwargs)
+        result = _estimate_texture(captures, scenes, camera, **kwargs)
+    return result if materials is None else apply_materials(result, materials)
 
 
 def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, valid=None, texture_size=None,
@@ -808,7 +828,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         xp = (fit.M - B[:, None] * y[None, :]) / np.maximum(A, 1e-300)[:, None]
         xs_c = [xp[offsets[c]:offsets[c + 1]][u] for c, u in enumerate(sel_c)]
         last = it == Y_ITERATIONS or not gamma_ok
-        texel_x, has, seen, nz = _texels(footprints, xs_c, vs, size, centres, deconvolve=last)
+        texel_x, has, seen, nz, vt = _texels(footprints, xs_c, vs, size, centres, deconvolve=last)
         if last:
             break
         # y from the highlights with every pixel's body colour predicted by its denoised texels (the regions'
@@ -876,6 +896,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     params = ModelParams(alpha=float(alpha), beta=float(beta), gamma=float(gamma), n=float(n), reflectance=texture,
                          illuminant=Spectrum(GRID_NM, E(GRID_NM), name="estimated illuminant"), stderr=stderr,
                          determined=determined, extra={"diagnostics": diagnostics})
+    texel_var = np.full((T, K), np.nan)
+    texel_var[has] = vt
     timings["total"] = time.perf_counter() - t_start
     report("spectra", 1.0, "done")
     diagnostics["y_iterations"] = [[float(v) for v in yy] for yy in y_log]
@@ -885,4 +907,4 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
                            colours=np.exp(centres), texel_x=texel_x.reshape(Ht, Wt, K), noise=noise, rows=rows,
                            determined=determined, stderr=stderr, geometry=geometry, scenes=loaded,
                            timings=timings, warnings=warnings,
-                           diagnostics=diagnostics)
+                           diagnostics=diagnostics, texel_var=texel_var.reshape(Ht, Wt, K))
