@@ -4,6 +4,7 @@
     reflectfit estimate CAPTURE.exr [CAPTURE2.exr ...] --scene SCENE.xml [SCENE2.xml ...]
                         [--camera CAMERA.csv] --out DIR [--saturation V] [--mask MASK.png|.exr]
                         [--full-well E [--read-noise E] | --noise-weights] [--illuminant SPD.csv|NAME]
+                        [--textured [--texture-size W H] [--materials K] | --auto-texture | --uniform]
 
 Writes DIR/params.json, DIR/fitted.exr, DIR/residual.exr/.png, DIR/spectra.png, DIR/convergence.png,
 DIR/regions.png and DIR/report.md (see :mod:`reflectfit.pipeline.report`); progress is shown on a terminal.
@@ -63,6 +64,10 @@ def add_parser(sub):
                            "decision can mistake a noisy uniform object for a textured one, docs/textures.md)")
     p.add_argument("--texture-size", type=positive_int, nargs=2, metavar=("W", "H"), default=None,
                    help="texture size in texels (default: follows the capture's footprint on the surface)")
+    p.add_argument("--materials", type=positive_int, default=None, metavar="K",
+                   help="with a texture: regularise it towards K reflectances (a few pigments): each texel a "
+                        "mixture of them with weights >= 0 summing to 1; writes their spectra to params.json, "
+                        "weights.exr and materials.png (docs/textures.md)")
     noise = p.add_argument_group("band noise weights (default: none, uniform weights)")
     noise.add_argument("--full-well", type=positive_float, default=None, metavar="E",
                        help="weight the fits by the sensor's noise: its full well in electrons at --saturation "
@@ -112,6 +117,16 @@ def run(args):
         raise InputError("--read-noise needs --full-well (electrons per band unit)")
     if args.full_well is not None and args.saturation is None:
         raise InputError("--full-well needs --saturation (the band value of the full well)")
+    if args.materials is not None:
+        if not (args.textured or args.auto_texture):
+            raise InputError("--materials applies to a textured estimate (SPEC §7): give --textured or "
+                             "--auto-texture (the default is one uniform reflectance)")
+        if args.refine_light:
+            raise InputError("--materials applies to a textured estimate; --refine-light asks for the uniform "
+                             "one (SPEC §3)")
+        if args.texture_size is not None and args.materials > args.texture_size[0] * args.texture_size[1]:
+            raise InputError(f"--materials {args.materials}: more materials than the "
+                             f"{args.texture_size[0] * args.texture_size[1]} texels of --texture-size")
     camera = load_camera(args.camera if args.camera is not None else manifest_camera_of(args.captures))
     given = None
     if args.illuminant is not None:
@@ -151,6 +166,10 @@ def run(args):
         finally:
             progress.close()
         if tex is not None and (args.textured or not tex.uniform):
+            if args.materials is not None:
+                from ..pipeline.texture_materials import apply_materials
+
+                tex = apply_materials(tex, args.materials)       # an impossible K stops here, before any output
             files, quality = write_texture_outputs(tex, captures, tex.scenes, camera, out)
             p = tex.params
             d = p.extra["diagnostics"]
@@ -158,12 +177,22 @@ def run(args):
             print(f"reflectfit estimate: textured object; wrote {out}/ ({', '.join(files)}); "
                   f"texture {d['texture_size'][0]}×{d['texture_size'][1]} ({d['texels_seen']} texels seen), "
                   f"α={p.alpha:.4g} β={p.beta:.4g} γ={p.gamma:.4g} rad n={p.n:.4g}{flags}; re-render rel. RMSE "
-                  + ", ".join(f"{q:.3g}" for q in quality), file=sys.stdout)
+                  + ", ".join(f"{q:.3g}" for q in quality)
+                  + (f"; {tex.materials.count} materials, ΔE00 to the free texture median "
+                     f"{tex.materials.residual_delta_e00['median']:.2f} / 95th "
+                     f"{tex.materials.residual_delta_e00['p95']:.2f}" if tex.materials is not None else ""),
+                  file=sys.stdout)
             for w in tex.warnings:
                 print(f"reflectfit estimate: warning: {w}", file=sys.stderr)
             return 0
     elif args.texture_size is not None:
         raise InputError("--texture-size applies to a textured estimate (the object needs UV coordinates)")
+    elif args.materials is not None:
+        raise InputError("--materials applies to a textured estimate (the object needs UV coordinates)")
+    uniform_warning = []
+    if args.materials is not None:
+        uniform_warning.append(f"--materials {args.materials} not applied: the object is estimated as uniform "
+                               "(one reflectance); give --textured to force a texture")
     result = estimate(captures, scenes, camera, saturation=args.saturation, mask=mask, valid=valid,
                       refine_iterations=args.iterations, refine_spp=args.refine_spp, seed=args.seed,
                       refine_light=args.refine_light, capture_names=list(args.captures), noise=noise,
@@ -174,6 +203,6 @@ def run(args):
     print(f"reflectfit estimate: wrote {out}/ ({', '.join(files)}); α={p.alpha:.4g} β={p.beta:.4g} "
           f"γ={p.gamma:.4g} rad n={f'{p.n:.4g}' if isinstance(p.n, float) else 'spectrum'}{flags}; re-render rel. RMSE "
           + ", ".join(f"{q:.3g}" for q in quality), file=sys.stdout)
-    for w in result.warnings:
+    for w in uniform_warning + list(result.warnings):
         print(f"reflectfit estimate: warning: {w}", file=sys.stderr)
     return 0

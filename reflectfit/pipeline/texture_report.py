@@ -18,6 +18,11 @@ DIR/fitted.exr, DIR/delta_e.png
 DIR/render_A.png, DIR/render_FL11.png, DIR/new_view.png
     The estimate rendered in the capture's view under CIE A and FL11 (at the luminance of the estimated
     illuminant), and from a view turned by :data:`NEW_VIEW_DEG` about the object's centre (world up axis).
+DIR/weights.exr, DIR/materials.png (with ``--materials K``, :mod:`.texture_materials`)
+    Each texel's weight of each material (channels ``w0`` … ``w{K−1}``, same texel layout as reflectance.exr, and
+    ``seen``); the materials' spectra and colours (sRGB under D65) above their weight maps. params.json gets a
+    ``"materials"`` entry beside ``"reflectance"``: ``{"count": K, "wavelengths": [...], "spectra": [[...], ...],
+    "weights": "weights.exr", "srgb_d65": ..., "dominant_share": ..., "residual_delta_e00": ...}``.
 DIR/report.md
 
 Every file is written into a hidden staging folder inside DIR and moved into place when all are complete.
@@ -33,12 +38,15 @@ import numpy as np
 
 from .._files import ensure_out_dir
 
-__all__ = ["write_texture_outputs", "render_new_view", "FITTED_SPP", "NEW_VIEW_DEG", "OTHER_ILLUMINANTS"]
+__all__ = ["write_texture_outputs", "render_new_view", "FITTED_SPP", "NEW_VIEW_DEG", "OTHER_ILLUMINANTS",
+           "WEIGHTS_FILENAME"]
 
 #: Samples per pixel of the re-rendered capture and of the colour renders.
 FITTED_SPP = 256
 #: Rotation of the new view about the object's centre (degrees, world y axis).
 NEW_VIEW_DEG = 30.0
+#: File name of the materials' weights next to params.json (with ``--materials``).
+WEIGHTS_FILENAME = "weights.exr"
 #: The two other illuminants of the colour renders.
 OTHER_ILLUMINANTS = ("A", "FL11")
 
@@ -117,6 +125,68 @@ def _plot_delta_e(path, de):
     plt.close(fig)
 
 
+def _plot_materials(path, materials):
+    """The materials' spectra (each in its sRGB colour) above their weight maps (0 black … 1 white, row 0 = v = 0
+    at the top, as texture.png; unseen texels, filled from the nearest seen one, shown in 0.25–0.75 grey)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .._files import atomic_path
+
+    M = materials.count
+    cols = max(M, 2)
+    fig = plt.figure(figsize=(3.0 * cols, 5.6))
+    grid = fig.add_gridspec(2, cols, height_ratios=[1.0, 1.2])
+    ax = fig.add_subplot(grid[0, :])
+    wl = materials.wavelengths_nm
+    for m in range(M):
+        colour = materials.srgb[m] / 255.0
+        ax.plot(wl, materials.spectra[m], color=colour, lw=2.5, label=f"material {m}")
+        ax.plot(wl, materials.spectra[m], color="0.2", lw=0.6)
+    ax.set_xlabel("wavelength (nm)")
+    ax.set_ylabel("S(λ)")
+    ax.set_ylim(0, 1.02)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(f"{M} materials (texture = weights × spectra)")
+    for m in range(M):
+        a = fig.add_subplot(grid[1, m])
+        w = np.where(materials.seen, materials.weights[..., m], 0.25 + 0.5 * materials.weights[..., m])
+        a.imshow(w, cmap="gray", vmin=0.0, vmax=1.0, interpolation="nearest")
+        a.set_xticks([])
+        a.set_yticks([])
+        for side in a.spines.values():
+            side.set_edgecolor(materials.srgb[m] / 255.0)
+            side.set_linewidth(6)
+        a.set_title(f"w{m}: dominates {100 * materials.dominant_share[m]:.1f} % of seen texels", fontsize=8)
+        if m == 0:
+            a.set_xlabel("unseen texels (filled) greyed", fontsize=7)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100)
+    plt.close(fig)
+
+
+def _materials_md(materials):
+    lines = ["## Materials", "",
+             f"The texture is regularised towards {materials.count} materials (--materials): each texel's "
+             "reflectance is a mixture of them with weights >= 0 summing to 1 (weights.exr, materials.png; "
+             "spectra in params.json under \"materials\").", "",
+             "| material | sRGB under D65 | share of seen texels it dominates | from |", "|---|---|---|---|"]
+    fac = materials.factorisation
+    for m in range(materials.count):
+        r, g, b = (int(c) for c in materials.srgb[m])
+        src = "its nearly pure texels" if fac.pure is None or fac.pure[m] else "mixtures only (least squares)"
+        lines.append(f"| {m} | #{r:02x}{g:02x}{b:02x} ({r}, {g}, {b}) | {100 * materials.dominant_share[m]:.1f} % "
+                     f"| {src} |")
+    res = materials.residual_delta_e00
+    lines += ["", f"Departure from the free (per-texel) texture, ΔE00 under D65 over the seen texels: median "
+              f"{res['median']:.2f}, 95th percentile {res['p95']:.2f}. Factorisation: {fac.iterations} "
+              f"iteration(s), {'converged' if fac.converged else 'not converged'}.", ""]
+    return lines
+
+
 def _report_md(result, quality, de_stats, files):
     p = result.params
     d = result.diagnostics
@@ -136,6 +206,8 @@ def _report_md(result, quality, de_stats, files):
               f"ΔE00 capture vs re-render (fitted pixels): median {de_stats['median']:.2f}, 95th percentile "
               f"{de_stats['p95']:.2f}.", "", "Timings (s): " + ", ".join(f"{k} {v:.1f}" for k, v in
                                                                          result.timings.items()), ""]
+    if getattr(result, "materials", None) is not None:
+        lines += _materials_md(result.materials)
     if result.warnings:
         lines += ["Warnings:", ""] + [f"- {w}" for w in result.warnings] + [""]
     lines += ["Files: " + ", ".join(files), ""]
@@ -176,6 +248,12 @@ def write_texture_outputs(result, captures, scenes, camera, out_dir):
         grey = (np.clip(texture.seen, 0, 1) * 255 + 0.5).astype(np.uint8)
         write_png(stage / "seen.png", np.repeat(grey[..., None], 3, axis=-1))
         files += ["texture.png", "seen.png"]
+        materials = getattr(result, "materials", None)
+        if materials is not None:
+            w = np.concatenate([materials.weights, texture.seen[..., None]], axis=-1)
+            write_exr(stage / WEIGHTS_FILENAME, w, materials.weight_channels())
+            _plot_materials(stage / "materials.png", materials)
+            files += [WEIGHTS_FILENAME, "materials.png"]
         quality, de_all = [], []
         for c, (capture, loaded, rows) in enumerate(zip(captures, scenes, result.rows)):
             sfx = "" if c == 0 else f"_{c + 1}"
@@ -203,6 +281,8 @@ def write_texture_outputs(result, captures, scenes, camera, out_dir):
         diag["timings_s"] = {k: float(v) for k, v in result.timings.items()}
         diag["warnings"] = list(result.warnings)
         params.extra = dict(params.extra, diagnostics=diag)
+        if materials is not None:
+            params.extra["materials"] = materials.to_json(WEIGHTS_FILENAME)
         write_params(stage / "params.json", params)
         files = ["params.json"] + files + ["report.md"]
         (stage / "report.md").write_text(_report_md(result, quality, de_stats, files))
