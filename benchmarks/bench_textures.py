@@ -11,7 +11,11 @@ seed and spp, so common Monte Carlo noise cancels), the estimate's wall-clock ti
 "dev" cases are the patterns and colours the method's settings were chosen on (tests/test_pipeline_texture.py and
 the development runs); "held-out" cases use patterns/colours that were not looked at while choosing them.
 
-    python benchmarks/bench_textures.py [--quick]
+    python benchmarks/bench_textures.py [--quick] [--materials]
+
+With ``--materials`` each case is also regularised towards K = its number of distinct colours (``estimate
+--materials K``, reflectfit.pipeline.texture_materials) and the same columns are printed for that texture, with
+its departure from the free texture (ΔE00 over the seen texels).
 """
 
 import argparse
@@ -71,10 +75,13 @@ def _seen_fraction(path, cam, params, tmp):
     return np.where(sums[1] > 0, sums[0] / np.maximum(sums[1], 1e-30), 0.0)
 
 
-def run_case(name, pattern, colours, softness, tmp, *, spp=256):
+def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False):
+    """The metrics of one case for the free texture, and (``materials``) for the texture regularised towards the
+    true number of colours (the same estimate, then ``apply_materials``): a list of one or two dicts."""
     from reflectfit import painted
-    from reflectfit.forward import load_scene, render_bands, simulate
+    from reflectfit.forward import illuminant_for, load_scene, render_bands, simulate
     from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.pipeline.texture_materials import apply_materials
     from reflectfit.sensors import default_camera
     from reflectfit.spectra import GRID_NM, named_illuminant
 
@@ -86,58 +93,80 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256):
     t0 = time.perf_counter()
     est = estimate_texture([cap], [scene], cam, saturation=info["saturation"])
     seconds = time.perf_counter() - t0
-    p = est.params
-    p.reflectance.write(tmp / f"{name}_est.exr")
-    t = p.reflectance
-    purity, _ = painted.region_purity(pattern, (t.width, t.height), softness=softness)
-    mask = (t.seen >= 0.99) & (purity >= 0.999)
-    de, _ = painted.texel_delta_e00(t, painted.truth_function(pattern, colours, softness=softness), mask)
-    vis = (GRID_NM >= 400) & (GRID_NM <= 700)
-    a, b = p.illuminant(GRID_NM)[vis], truth.illuminant(GRID_NM)[vis]
-    angle = float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
+    variants = [("free", est, seconds)]
+    if materials:
+        t0 = time.perf_counter()
+        k = len(set(colours))
+        variants.append((f"K={k}", apply_materials(est, k), time.perf_counter() - t0))
 
     moved = tmp / "moved.xml"
     moved.write_text(_moved(scene.read_text()))
-    out = {}
-    for label, path, ill in (("new view+light", moved, None), ("new illuminant A", scene, "A")):
-        def E_for(params):
+    views = (("new view+light", moved, None), ("new illuminant A", scene, "A"))
+
+    def E_for(params, ill):
+        return params.illuminant if ill is None else illuminant_for(params, named_illuminant(ill))
+
+    r_true = {label: render_bands(load_scene(path, cam, truth, illuminant=E_for(truth, ill)), spp=512,
+                                  seed=5).astype(float) for label, path, ill in views}
+    rows = []
+    for which, e, secs in variants:
+        p = e.params
+        p.reflectance.write(tmp / f"{name}_{which}_est.exr")
+        t = p.reflectance
+        purity, _ = painted.region_purity(pattern, (t.width, t.height), softness=softness)
+        mask = (t.seen >= 0.99) & (purity >= 0.999)
+        de, _ = painted.texel_delta_e00(t, painted.truth_function(pattern, colours, softness=softness), mask)
+        vis = (GRID_NM >= 400) & (GRID_NM <= 700)
+        a, b = p.illuminant(GRID_NM)[vis], truth.illuminant(GRID_NM)[vis]
+        angle = float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
+        out = {}
+        for label, path, ill in views:
+            r_est = render_bands(load_scene(path, cam, p, illuminant=E_for(p, ill)), spp=512, seed=5).astype(float)
+            m = r_true[label].sum(-1) > 0
+            out[label] = _rel_rmse(r_est, r_true[label], m)
             if ill is None:
-                return params.illuminant
-            from reflectfit.forward import illuminant_for
-            return illuminant_for(params, named_illuminant(ill))
-        r_est = render_bands(load_scene(path, cam, p, illuminant=E_for(p)), spp=512, seed=5)
-        r_true = render_bands(load_scene(path, cam, truth, illuminant=E_for(truth)), spp=512, seed=5)
-        m = r_true.sum(-1) > 0
-        out[label] = _rel_rmse(r_est.astype(float), r_true.astype(float), m)
-        if ill is None:
-            # the same, over the pixels whose surface was seen in the capture (seen > 0.9 there): renders of the
-            # matte object with the seen map, and with 1, as its texture
-            frac = _seen_fraction(path, cam, p, tmp)
-            out["seen only"] = _rel_rmse(r_est.astype(float), r_true.astype(float), m & (frac > 0.9))
-    return {"case": name, "gamma_err_pct": 100 * (p.gamma / truth.gamma - 1), "E_angle_deg": angle,
-            "texels": int(mask.sum()), "dE_median": float(np.median(de)), "dE_p95": float(np.percentile(de, 95)),
-            "new_view_pct": 100 * out["new view+light"], "new_view_seen_pct": 100 * out["seen only"],
-            "new_illuminant_pct": 100 * out["new illuminant A"],
-            "uniform": est.uniform, "size": est.diagnostics["texture_size"], "seconds": seconds}
+                # the same, over the pixels whose surface was seen in the capture (seen > 0.9 there): renders of
+                # the matte object with the seen map, and with 1, as its texture
+                frac = _seen_fraction(path, cam, p, tmp)
+                out["seen only"] = _rel_rmse(r_est, r_true[label], m & (frac > 0.9))
+        row = {"case": name, "variant": which, "gamma_err_pct": 100 * (p.gamma / truth.gamma - 1),
+               "E_angle_deg": angle, "texels": int(mask.sum()), "dE_median": float(np.median(de)),
+               "dE_p95": float(np.percentile(de, 95)), "new_view_pct": 100 * out["new view+light"],
+               "new_view_seen_pct": 100 * out["seen only"], "new_illuminant_pct": 100 * out["new illuminant A"],
+               "uniform": e.uniform, "size": e.diagnostics["texture_size"], "seconds": secs}
+        if e.materials is not None:
+            row["residual"] = e.materials.residual_delta_e00
+        rows.append(row)
+    return rows
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="only the first two cases")
+    ap.add_argument("--materials", action="store_true",
+                    help="also regularise each estimate towards K = the case's number of colours (--materials K) "
+                         "and print its row under the free texture's; its time column is apply_materials alone")
     args = ap.parse_args(argv)
     import reflectfit  # noqa: F401
 
     cases = CASES[:2] if args.quick else CASES
-    print("| case | set | texture | γ err % | E angle ° | texels | ΔE00 median | ΔE00 p95 | new view+light % | "
-          "new view+light, seen surface % | new illuminant % | uniform? | estimate s |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    extra = " ΔE00 to free (median / p95) |" if args.materials else ""
+    print("| case | set | texture |" + (" texture kind |" if args.materials else "") + " γ err % | E angle ° | texels "
+          "| ΔE00 median | ΔE00 p95 | new view+light % | new view+light, seen surface % | new illuminant % | "
+          "uniform? | estimate s |" + extra)
+    print("|---" * (13 + 2 * args.materials) + "|")
     with tempfile.TemporaryDirectory() as d:
         for name, pattern, colours, softness, which in cases:
-            r = run_case(name, pattern, colours, softness, Path(d))
-            print(f"| {name} | {which} | {r['size'][0]}×{r['size'][1]} | {r['gamma_err_pct']:+.2f} | "
-                  f"{r['E_angle_deg']:.2f} | {r['texels']} | {r['dE_median']:.2f} | {r['dE_p95']:.2f} | "
-                  f"{r['new_view_pct']:.2f} | {r['new_view_seen_pct']:.2f} | {r['new_illuminant_pct']:.2f} | {r['uniform']} | {r['seconds']:.1f} |",
-                  flush=True)
+            for r in run_case(name, pattern, colours, softness, Path(d), materials=args.materials):
+                kind = f" {r['variant']} |" if args.materials else ""
+                res = ""
+                if args.materials:
+                    res = (f" {r['residual']['median']:.2f} / {r['residual']['p95']:.2f} |" if "residual" in r
+                           else " — |")
+                print(f"| {name} | {which} | {r['size'][0]}×{r['size'][1]} |{kind} {r['gamma_err_pct']:+.2f} | "
+                      f"{r['E_angle_deg']:.2f} | {r['texels']} | {r['dE_median']:.2f} | {r['dE_p95']:.2f} | "
+                      f"{r['new_view_pct']:.2f} | {r['new_view_seen_pct']:.2f} | {r['new_illuminant_pct']:.2f} | "
+                      f"{r['uniform']} | {r['seconds']:.1f} |{res}", flush=True)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak RSS of this process: {peak:.0f} MiB")
 

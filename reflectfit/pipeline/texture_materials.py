@@ -32,14 +32,13 @@ Method
      least :data:`PURE_WEIGHT` (its nearly pure texels); a material with fewer than :data:`MIN_PURE_TEXELS` of
      them (a pigment seen only in mixtures) is fitted by least squares to what the other materials leave.
 
-   Not least squares for the materials, because with free materials the least-squares fit is not identified
-   from noisy pure texels: moving a material outwards lets the weights fit the noise of the texels beyond it
-   (the simplex of noisy points is larger than the true one), so alternating least squares drifts outwards and
-   does not converge (measured on the two-colour test capture: 100 iterations unconverged, region colours
-   0.92/1.58 → 1.20/1.77 ΔE00 against the truth). The mean of the nearly pure texels does not drift, but at soft
-   boundaries the texels just inside the threshold are mixtures on one side of the material and bias it (four
-   colours, soft boundaries: up to 3.7 ΔE00 per region, varying with the threshold); their median follows the
-   mass of pure texels and was the same for thresholds 0.5–0.95.
+   Not least squares for the materials: with free materials the least-squares fit is not identified from noisy
+   pure texels — moving a material outwards lets the weights fit the noise of the texels beyond it (the simplex
+   of noisy points is larger than the true one) — so alternating least squares drifts outwards and does not
+   converge. The mean of the nearly pure texels does not drift, but at soft boundaries the texels just inside
+   the threshold are mixtures on one side of the material and bias it; their median follows the mass of pure
+   texels (it assumes that most texels above the threshold are pure, as in painted regions). The comparison is
+   in benchmarks/RESULTS_textures.md.
 
    The alternation runs on a fixed-seed sample of :data:`LEARN_TEXELS` seen texels until no material moves by
    more than :data:`TOLERANCE` (relative) or for :data:`MAX_ITERATIONS`; the materials are then polished on
