@@ -43,7 +43,7 @@ def held_in(n, seed=1000):
     return lamps
 
 
-def objective(lamps, cams, methods=None):
+def objective(lamps, cams):
     from scipy.special import logsumexp
 
     total, des, sms = 0.0, [], []
@@ -53,8 +53,7 @@ def objective(lamps, cams, methods=None):
         if is_measured:
             allm = measured_candidates()
             exclude = tuple(k for k, v in allm.items() if sc.spectral_angle_deg(v, e) < 3.0)
-        est = estimate_illuminant(A @ e, cam, exclude=exclude, n_samples=0,
-                                  **({} if methods is None else {"methods": methods}))
+        est = estimate_illuminant(A @ e, cam, exclude=exclude, n_samples=0)
         total += float(logsumexp([z for _, z in est.candidates]))
         des.append(sc.white_point_delta_e00(est.spectrum.values, e))
         sms.append(sc.smoothed_angle_deg(est.spectrum.values, e))
@@ -65,9 +64,6 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--lamps", type=int, default=20, help="measured held-in lamps (and half as many of each "
                     "synthetic kind)")
-    ap.add_argument("--stage", choices=("gp", "statistical"), default="gp",
-                    help="gp: the smooth candidate's and the correction's settings (default); statistical: the "
-                    "technology populations' component count and prior scale (the GP settings as shipped)")
     args = ap.parse_args()
     cams = []
     for path in ("scenes/cameras/default_six_band.csv", "scenes/cameras/alt_six_band.csv"):
@@ -78,9 +74,6 @@ def main():
     print("| stage | smooth amplitude | smooth length nm | correction amplitude | correction length nm "
           "| mean white ΔE00 (criterion) | Σ log evidence | median white ΔE00 | median smoothed angle ° |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
-
-    if args.stage == "statistical":
-        return statistical_stage(lamps, cams)
 
     seen = {}
 
@@ -104,26 +97,6 @@ def main():
                 key=lambda p: run("correction", sa, sl, p[0], p[1]))
     print(f"\nchosen: SMOOTH_AMPLITUDE = {sa}, SMOOTH_LENGTH_NM = {sl}, CORRECTION_AMPLITUDE = {best2[0]}, "
           f"CORRECTION_LENGTH_NM = {best2[1]}")
-
-
-def statistical_stage(lamps, cams):
-    """Grid over the technology populations' settings, and the estimator without them, same lamps."""
-    from reflectfit.spectral import illuminant
-
-    print("\n| statistical components | prior scale | mean white ΔE00 (criterion) | Σ log evidence "
-          "| median white ΔE00 | median smoothed angle ° |")
-    print("|---|---:|---:|---:|---:|---:|")
-    without = tuple(m for m in illuminant.ILLUMINANT_METHODS if m != "statistical")
-    obj, mean_de, de, sm = objective(lamps, cams, without)
-    print(f"| off | — | {mean_de:.3f} | {obj:.1f} | {de:.3f} | {sm:.2f} |", flush=True)
-    results = {None: mean_de}
-    for comps, scale in itertools.product((3, 5, 8, 12), (1.0, 2.0)):
-        settings.STATISTICAL_COMPONENTS, settings.STATISTICAL_PRIOR_SCALE = comps, scale
-        obj, mean_de, de, sm = objective(lamps, cams, tuple(illuminant.ILLUMINANT_METHODS))
-        print(f"| {comps} | {scale} | {mean_de:.3f} | {obj:.1f} | {de:.3f} | {sm:.2f} |", flush=True)
-        results[(comps, scale)] = mean_de
-    best = min(results, key=results.get)
-    print(f"\nchosen: {'no statistical candidate' if best is None else best}")
 
 
 if __name__ == "__main__":

@@ -39,7 +39,7 @@ import numpy as np
 from ...errors import InputError
 from ...spectra import GRID_NM, Spectrum
 from ..common import band_matrix, band_sigma, check_band_values, posterior_interval
-from . import daylight, led, library, planck, smooth, statistical
+from . import daylight, led, library, planck, smooth
 from .library import HELD_OUT_TEST_SPECTRA, NEAR_DUPLICATE_DEG, measured_candidates
 
 __all__ = ["IlluminantEstimate", "estimate_illuminant", "fixed_illuminant", "illuminant_refinement_basis",
@@ -52,7 +52,6 @@ ILLUMINANT_METHODS = {
     "daylight": daylight.candidates,
     "led": led.candidates,
     "library": library.candidates,
-    "statistical": statistical.candidates,
     "smooth": smooth.candidates,
 }
 

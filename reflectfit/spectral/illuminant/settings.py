@@ -9,8 +9,7 @@ cameras, over a grid).  Its output is recorded in ``benchmarks/RESULTS_generalis
 """
 
 __all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "CORRECTION_AMPLITUDE", "CORRECTION_LENGTH_NM",
-           "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM", "PHOSPHOR_COMPONENTS",
-           "STATISTICAL_COMPONENTS", "STATISTICAL_PRIOR_SCALE"]
+           "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM", "PHOSPHOR_COMPONENTS"]
 
 #: Gaussian-process prior of the ``smooth`` candidate on ln E(λ): amplitude (natural-log units) and
 #: squared-exponential length scale (nm).
@@ -33,8 +32,3 @@ MIXTURE_TOP = 5
 #: cross-validation over the measured pc-LEDs preferred 40 nm and 4 components; see RESULTS_spectral_priors.md).
 PHOSPHOR_EDGE_NM = 40.0
 PHOSPHOR_COMPONENTS = 4
-
-#: Technology populations (:mod:`.statistical`): principal components kept per technology and the factor on their
-#: standard deviations (1: the population's own spread).
-STATISTICAL_COMPONENTS = 8
-STATISTICAL_PRIOR_SCALE = 1.0
