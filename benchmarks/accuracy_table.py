@@ -66,8 +66,50 @@ def patch(name):
 
 
 def illuminant(name, peak=100.0):
-    e = named_illuminant(name)(GRID_NM)
+    e = OUT_OF_LIBRARY_LAMPS[name]() if name in OUT_OF_LIBRARY_LAMPS else named_illuminant(name)(GRID_NM)
     return Spectrum(GRID_NM, e / e[VIS].max() * peak, name=name)
+
+
+def reflectance(name):
+    """A ColorChecker patch by name, or ``synthetic N``: the N-th synthetic smooth reflectance (humps and edges,
+    ``benchmarks/synthetic_spectra.py``, seed 3 — in no shipped set and in no training data)."""
+    if name.startswith("synthetic "):
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from synthetic_spectra import smooth_reflectances
+
+        i = int(name.split()[1])
+        return Spectrum(GRID_NM, smooth_reflectances(i + 1, 3)[i], name=name)
+    return patch(name)
+
+
+def _planck(T):
+    from reflectfit.spectral.illuminant.planck import planck_spectrum
+
+    return planck_spectrum(T)
+
+
+def _halogen_blue_filter():
+    """A 3100 K halogen behind a smooth bluish conversion filter (log transmittance falling by 1.2 over 450–650 nm)."""
+    return _planck(3100.0) * np.exp(-1.2 / (1.0 + np.exp(-(GRID_NM - 550.0) / 45.0)))
+
+
+def _high_cri_led():
+    """A pc-LED with a 451 nm pump (FWHM 20 nm) and green (535 nm, σ 40 nm) and red (635 nm, σ 32 nm) phosphors."""
+    g = lambda c, s: np.exp(-0.5 * ((GRID_NM - c) / s) ** 2)  # noqa: E731
+    return 0.9 * g(451.0, 20.0 / 2.3548) + 0.8 * g(535.0, 40.0) + 0.7 * g(635.0, 32.0)
+
+
+def _daylight_tungsten():
+    """Equal-luminance-ish mix of CIE daylight 6500 K and a 2900 K tungsten lamp (window light and a desk lamp)."""
+    from reflectfit.spectral.illuminant.daylight import daylight_spectrum
+
+    d, a = daylight_spectrum(6500.0), _planck(2900.0)
+    return 0.5 * d / d[VIS].mean() + 0.5 * a / a[VIS].mean()
+
+
+#: Lamps in no shipped library and no family as such (the issue-7 examples), by case name.
+OUT_OF_LIBRARY_LAMPS = {"halogen+blue filter": _halogen_blue_filter, "high-CRI LED": _high_cri_led,
+                        "daylight+tungsten": _daylight_tungsten}
 
 
 def scene_with(src, tmpdir, tag, *, light=None, illum=None, view=None):
@@ -154,13 +196,19 @@ def metrics(result, truth, truth_scenes, camera, defaults, spp=1024, seed=4242):
 def run_case(case, camera, tmpdir):
     from reflectfit.pipeline.estimate import estimate
 
-    if case.get("camera"):
+    if case.get("camera") and case["camera"] != "shifted":
         from reflectfit.sensors import Camera
 
         camera = Camera.from_csv(ROOT / case["camera"])
 
+    if case.get("camera") == "shifted":
+        sys.path.insert(0, str(ROOT / "benchmarks"))
+        from synthetic_spectra import shifted_camera
+
+        camera = shifted_camera()
     truth = ModelParams(alpha=case.get("alpha", 0.3), beta=case.get("beta", 0.5), gamma=case.get("gamma", 0.12),
-                        n=case.get("n", 1.5), reflectance=patch(case["patch"]), illuminant=illuminant(case["illum"]))
+                        n=case.get("n", 1.5), reflectance=reflectance(case["patch"]),
+                        illuminant=illuminant(case["illum"]))
     defaults = {"width": case["size"][0], "height": case["size"][1]}
     lights = case["lights"]
     paths = [scene_with(ROOT / "scenes" / case["scene"], tmpdir, f"{case['id']}_{i}", light=l,
@@ -186,8 +234,9 @@ def run_case(case, camera, tmpdir):
         captures.append(img)
     scenes = [load_scene(p, camera, defaults=defaults) for p in paths]
     t0 = time.perf_counter()
+    given = truth.illuminant if case.get("given_illuminant") else None
     result = estimate(captures, scenes, camera, saturation=sat, progress=False,
-                      refine_iterations=case.get("iterations"))
+                      refine_iterations=case.get("iterations"), illuminant=given)
     elapsed = time.perf_counter() - t0
     m = metrics(result, truth, paths, camera, defaults)
     m["camera"] = case.get("camera_name", "default")
@@ -235,6 +284,33 @@ def cases(quick=False):
     return out
 
 
+def out_of_library_cases(quick=False):
+    """Lamps and surfaces in no shipped library (issue 7), one camera not shipped, and a matte object whose lamp
+    the user measured (``estimate --illuminant``)."""
+    size = (64, 48) if quick else (96, 72)
+    L1, L2 = (3, 2.5, 5), (-2, 3, 4)
+    out = [
+        dict(id="ool-sph-syn0-halogenblue", scene="sphere.xml", patch="synthetic 0", illum="halogen+blue filter",
+             lights=[L1]),
+        dict(id="ool-sph-syn1-hicriLED", scene="sphere.xml", patch="synthetic 1", illum="high-CRI LED", lights=[L2]),
+        dict(id="ool-sph-syn2-daytungsten", scene="sphere.xml", patch="synthetic 2", illum="daylight+tungsten",
+             lights=[L1]),
+        dict(id="ool-sph-syn3-halogenblue-noise", scene="sphere.xml", patch="synthetic 3",
+             illum="halogen+blue filter", lights=[L2], noise=True),
+        dict(id="ool-sph-syn4-hicriLED-shiftedcam", scene="sphere.xml", patch="synthetic 4", illum="high-CRI LED",
+             lights=[L1], camera="shifted", camera_name="shifted"),
+        dict(id="ool-cyl-syn5-daytungsten-noise", scene="cylinder.xml", patch="synthetic 5", illum="daylight+tungsten",
+             lights=[(-3, 1.5, 5)], noise=True),
+        dict(id="ool-sph-syn6-FL11-given-matte", scene="sphere.xml", patch="synthetic 6", illum="FL11", lights=[L1],
+             beta=0.0, given_illuminant=True),
+    ]
+    if quick:
+        out = out[:3]
+    for c in out:
+        c["size"] = size
+    return out
+
+
 COLUMNS = [("case", None), ("γ err %", "gamma_err"), ("γ err classical %", "gamma_err_classical"), ("n err", "n_err"),
            ("S RMSE", "S_rmse"), ("αS err %", "aS_err"),
            ("body ΔE00", "body_de00"), ("body ΔE*ab", "body_de76"), ("β err %", "beta_err"), ("E angle °", "E_angle"),
@@ -262,16 +338,20 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer, smaller cases")
     ap.add_argument("--out", default=None, help="also write the table into this markdown file")
+    ap.add_argument("--set", choices=("library", "out-of-library"), default="library",
+                    help="library: the held-out test spectra (default); out-of-library: lamps and surfaces in no "
+                    "shipped library, a camera not shipped, a given lamp on a matte object")
     args = ap.parse_args(argv)
+    case_list = cases(args.quick) if args.set == "library" else out_of_library_cases(args.quick)
     camera = default_camera()
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
-        for case in cases(args.quick):
+        for case in case_list:
             m = run_case(case, camera, tmp)
             m["case"] = case["id"]
             rows.append(m)
             print(" | ".join(fmt(k, m[k]) if k else m["case"] for _, k in COLUMNS), file=sys.stderr)
-    size = cases(args.quick)[0]["size"]
+    size = case_list[0]["size"]
     lines = [f"Accuracy of `reflectfit estimate` ({size[0]}×{size[1]} captures, truth at 2048 spp; "
              "noise: full well 5000 e⁻, read 4 e⁻; clipped: saturation at body max + 0.15 × (peak − body max); "
              "determined: a=α b=β g=γ n=n)", "",
