@@ -11,7 +11,12 @@ seed and spp, so common Monte Carlo noise cancels), the estimate's wall-clock ti
 "dev" cases are the patterns and colours the method's settings were chosen on (tests/test_pipeline_texture.py and
 the development runs); "held-out" cases use patterns/colours that were not looked at while choosing them.
 
-    python benchmarks/bench_textures.py [--quick] [--materials]
+    python benchmarks/bench_textures.py [--quick] [--materials] [--refine] [--cases a,b]
+
+With ``--refine`` each case's classical estimate is also refined by differentiable rendering (``estimate
+--refine-texture``, reflectfit.pipeline.texture_refine) and the same columns are printed for the refined texture
+(the classical one when the refinement rejected itself), with the number of texels refined, the held-out pixels'
+χ² per value on the check renders and the process's peak RSS so far.
 
 With ``--materials`` each case is also regularised towards K = its number of distinct colours (``estimate
 --materials K``, reflectfit.pipeline.texture_materials) and the same columns are printed for that texture, with
@@ -75,7 +80,19 @@ def _seen_fraction(path, cam, params, tmp):
     return np.where(sums[1] > 0, sums[0] / np.maximum(sums[1], 1e-30), 0.0)
 
 
-def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False):
+def _refined(est, cap, cam):
+    """A copy of the classical estimate with the texture refinement applied (the classical one left as it is)."""
+    import copy
+
+    from reflectfit.pipeline.texture import apply_texture_refinement
+
+    e = copy.copy(est)
+    e.params = copy.copy(est.params)
+    e.diagnostics, e.timings, e.warnings = dict(est.diagnostics), dict(est.timings), list(est.warnings)
+    return apply_texture_refinement(e, [cap], cam)
+
+
+def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False, refine=False):
     """The metrics of one case for the free texture, and (``materials``) for the texture regularised towards the
     true number of colours (the same estimate, then ``apply_materials``): a list of one or two dicts."""
     from reflectfit import painted
@@ -98,6 +115,9 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False)
         t0 = time.perf_counter()
         k = len(set(colours))
         variants.append((f"K={k}", apply_materials(est, k), time.perf_counter() - t0))
+    if refine:
+        r = _refined(est, cap, cam)
+        variants.append(("refined" if r.refinement.accepted else "refined (rejected)", r, r.refinement.seconds))
 
     moved = tmp / "moved.xml"
     moved.write_text(_moved(scene.read_text()))
@@ -136,6 +156,9 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False)
                "uniform": e.uniform, "size": e.diagnostics["texture_size"], "seconds": secs}
         if e.materials is not None:
             row["residual"] = e.materials.residual_delta_e00
+        if e.refinement is not None:
+            row["refinement"] = e.refinement
+        row["peak_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         rows.append(row)
     return rows
 
@@ -146,23 +169,42 @@ def main(argv=None):
     ap.add_argument("--materials", action="store_true",
                     help="also regularise each estimate towards K = the case's number of colours (--materials K) "
                          "and print its row under the free texture's; its time column is apply_materials alone")
+    ap.add_argument("--refine", action="store_true",
+                    help="also refine each estimate's texture by differentiable rendering (estimate --refine-texture) "
+                         "and print its row under the classical one; its time column is the refinement alone")
+    ap.add_argument("--cases", default=None, help="comma-separated case names (default: all)")
     args = ap.parse_args(argv)
     import reflectfit  # noqa: F401
 
     cases = CASES[:2] if args.quick else CASES
+    if args.cases:
+        cases = [c for c in CASES if c[0] in args.cases.split(",")]
     extra = " ΔE00 to free (median / p95) |" if args.materials else ""
-    print("| case | set | texture |" + (" texture kind |" if args.materials else "") + " γ err % | E angle ° | texels "
+    if args.refine:
+        extra += " refined texels | held-out χ²/value classical → refined | peak RSS MiB |"
+    kinds = args.materials or args.refine
+    print("| case | set | texture |" + (" texture kind |" if kinds else "") + " γ err % | E angle ° | texels "
           "| ΔE00 median | ΔE00 p95 | new view+light % | new view+light, seen surface % | new illuminant % | "
           "uniform? | estimate s |" + extra)
-    print("|---" * (13 + 2 * args.materials) + "|")
+    print("|---" * (13 + 2 * args.materials + (1 + 3 * args.refine if args.refine and not args.materials else
+                                                 3 * args.refine)) + "|")
     with tempfile.TemporaryDirectory() as d:
         for name, pattern, colours, softness, which in cases:
-            for r in run_case(name, pattern, colours, softness, Path(d), materials=args.materials):
-                kind = f" {r['variant']} |" if args.materials else ""
+            for r in run_case(name, pattern, colours, softness, Path(d), materials=args.materials,
+                              refine=args.refine):
+                kind = f" {r['variant']} |" if kinds else ""
                 res = ""
                 if args.materials:
                     res = (f" {r['residual']['median']:.2f} / {r['residual']['p95']:.2f} |" if "residual" in r
                            else " — |")
+                if args.refine:
+                    if "refinement" in r:
+                        ref = r["refinement"]
+                        h = ref.check["held_out"]
+                        res += (f" {ref.refined_texels} | {np.mean(h['classical']):.3f} → {np.mean(h['refined']):.3f} |"
+                                f" {r['peak_mib']:.0f} |")
+                    else:
+                        res += f" — | — | {r['peak_mib']:.0f} |"
                 print(f"| {name} | {which} | {r['size'][0]}×{r['size'][1]} |{kind} {r['gamma_err_pct']:+.2f} | "
                       f"{r['E_angle_deg']:.2f} | {r['texels']} | {r['dE_median']:.2f} | {r['dE_p95']:.2f} | "
                       f"{r['new_view_pct']:.2f} | {r['new_view_seen_pct']:.2f} | {r['new_illuminant_pct']:.2f} | "

@@ -4,7 +4,7 @@
     reflectfit estimate CAPTURE.exr [CAPTURE2.exr ...] --scene SCENE.xml [SCENE2.xml ...]
                         [--camera CAMERA.csv] --out DIR [--saturation V] [--mask MASK.png|.exr]
                         [--full-well E [--read-noise E] | --noise-weights] [--illuminant SPD.csv|NAME]
-                        [--textured [--texture-size W H] [--materials K] | --auto-texture | --uniform]
+                        [--textured [--texture-size W H] [--materials K | --refine-texture] | --auto-texture | --uniform]
 
 Writes DIR/params.json, DIR/fitted.exr, DIR/residual.exr/.png, DIR/spectra.png, DIR/convergence.png,
 DIR/regions.png and DIR/report.md (see :mod:`reflectfit.pipeline.report`); progress is shown on a terminal.
@@ -68,6 +68,9 @@ def add_parser(sub):
                    help="with a texture: regularise it towards K reflectances (a few pigments): each texel a "
                         "mixture of them with weights >= 0 summing to 1; writes their spectra to params.json, "
                         "weights.exr and materials.png (docs/textures.md)")
+    p.add_argument("--refine-texture", action="store_true",
+                   help="with a texture: refine the texels on colour boundaries by differentiable rendering "
+                        "(geometry held; kept only when held-out pixels fit better; docs/textures.md)")
     noise = p.add_argument_group("band noise weights (default: none, uniform weights)")
     noise.add_argument("--full-well", type=positive_float, default=None, metavar="E",
                        help="weight the fits by the sensor's noise: its full well in electrons at --saturation "
@@ -127,6 +130,13 @@ def run(args):
         if args.texture_size is not None and args.materials > args.texture_size[0] * args.texture_size[1]:
             raise InputError(f"--materials {args.materials}: more materials than the "
                              f"{args.texture_size[0] * args.texture_size[1]} texels of --texture-size")
+    if args.refine_texture:
+        if not (args.textured or args.auto_texture):
+            raise InputError("--refine-texture applies to a textured estimate (SPEC §7): give --textured or "
+                             "--auto-texture (the default is one uniform reflectance)")
+        if args.materials is not None:
+            raise InputError("--refine-texture and --materials cannot be combined (the materials' weights describe "
+                             "the classical texture); give one of them")
     camera = load_camera(args.camera if args.camera is not None else manifest_camera_of(args.captures))
     given = None
     if args.illuminant is not None:
@@ -159,6 +169,11 @@ def run(args):
             tex = estimate_texture(captures, scenes, camera, saturation=args.saturation, mask=mask, valid=valid,
                                    texture_size=args.texture_size, progress=progress,
                                    capture_names=list(args.captures))
+            if args.refine_texture and (args.textured or not tex.uniform):
+                from ..pipeline.texture import apply_texture_refinement
+
+                tex = apply_texture_refinement(tex, captures, camera, progress=progress,
+                                               seed=args.seed)
         except InputError:
             if args.textured:
                 raise
@@ -178,6 +193,8 @@ def run(args):
                   f"texture {d['texture_size'][0]}×{d['texture_size'][1]} ({d['texels_seen']} texels seen), "
                   f"α={p.alpha:.4g} β={p.beta:.4g} γ={p.gamma:.4g} rad n={p.n:.4g}{flags}; re-render rel. RMSE "
                   + ", ".join(f"{q:.3g}" for q in quality)
+                  + (f"; texture refinement {'accepted' if tex.refinement.accepted else 'not accepted'}"
+                     if tex.refinement is not None else "")
                   + (f"; {tex.materials.count} materials, ΔE00 to the free texture median "
                      f"{tex.materials.residual_delta_e00['median']:.2f} / 95th "
                      f"{tex.materials.residual_delta_e00['p95']:.2f}" if tex.materials is not None else ""),
@@ -189,7 +206,12 @@ def run(args):
         raise InputError("--texture-size applies to a textured estimate (the object needs UV coordinates)")
     elif args.materials is not None:
         raise InputError("--materials applies to a textured estimate (the object needs UV coordinates)")
+    elif args.refine_texture and not args.auto_texture:
+        raise InputError("--refine-texture applies to a textured estimate (the object needs UV coordinates)")
     uniform_warning = []
+    if args.refine_texture:
+        uniform_warning.append("--refine-texture not applied: the object is estimated as uniform (one "
+                               "reflectance); give --textured to force a texture")
     if args.materials is not None:
         uniform_warning.append(f"--materials {args.materials} not applied: the object is estimated as uniform "
                                "(one reflectance); give --textured to force a texture")

@@ -62,8 +62,12 @@ the fitted pixels lie in colour clusters (step 3) whose body values differ from 
 than :data:`UNIFORM_LOG_DIFF` (RMS over bands of log x); :mod:`reflectfit.commands.estimate`
 then runs the uniform pipeline (SPEC §3 form).
 
-Limits: direct light only (no interreflection correction, unlike the uniform pipeline); no Dr.Jit refinement
-of the texture (the classical estimate is the result); one light colour E for all lights.
+10. **refinement** (optional, ``refine_texture=True``) — the texels on colour boundaries refined by
+    differentiable rendering with the geometry held, accepted only when held-out pixels fit better,
+    :mod:`.texture_refine`.
+
+Limits: direct light only (no interreflection correction, unlike the uniform pipeline); the Dr.Jit refinement of
+the texture is opt-in and changes only texels on colour boundaries; one light colour E for all lights.
 """
 
 import math
@@ -76,7 +80,7 @@ from ..errors import InputError
 from ..forward.scene import object_initial_guess, reference_luminance, scene_illuminant
 from ..spectra import GRID_NM, Spectrum, luminance
 
-__all__ = ["TextureEstimate", "estimate_texture", "texture_size_for", "BLOCK_PX", "AFFINE", "WEIGHTED",
+__all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "texture_size_for", "BLOCK_PX", "AFFINE", "WEIGHTED",
            "Y_ITERATIONS", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2", "SPECTRAL_CENTRES",
            "UNIFORM_SHARE", "UNIFORM_LOG_DIFF", "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
 
@@ -181,6 +185,8 @@ class TextureEstimate:
     diagnostics: dict = field(default_factory=dict)
     texel_var: np.ndarray = None
     materials: object = None
+    #: The :class:`~.texture_refine.TextureRefineResult` when the refinement was asked for.
+    refinement: object = None
 
 
 # -- texture size ------------------------------------------------------------------------------------------------
@@ -620,7 +626,8 @@ def _texel_spectra(xt, E, camera, noise_rel):
 
 
 # -- the estimator ---------------------------------------------------------------------------------------------
-def estimate_texture(captures, scenes, camera, *, materials=None, **kwargs):
+def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture=False, refine_options=None,
+                     **kwargs):
     """Estimate α, β, γ, n, E(λ) and a reflectance texture S(λ; u, v) from capture(s) of a textured object.
 
     Parameters
@@ -651,6 +658,11 @@ def estimate_texture(captures, scenes, camera, *, materials=None, **kwargs):
     materials : int, optional
         Regularise the texture towards this many material reflectances
         (:func:`.texture_materials.apply_materials`); ``None``: the free texture.
+    refine_texture : bool
+        Refine the texture by differentiable rendering (:func:`.texture_refine.refine_texture`, opt-in; not
+        with ``materials``); the result's ``diagnostics["texture_refinement"]`` says whether it was accepted.
+    refine_options : dict, optional
+        Keywords for :func:`.texture_refine.refine_texture` (iterations, spp, seed, ...).
 
     Returns
     -------
@@ -660,9 +672,39 @@ def estimate_texture(captures, scenes, camera, *, materials=None, **kwargs):
 
     if materials is not None:
         check_count(materials)
+        if refine_texture:
+            raise InputError("the texture refinement and --materials cannot be combined (the materials' weights "
+                             "describe the classical texture); give one of them")
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         result = _estimate_texture(captures, scenes, camera, **kwargs)
+    if refine_texture:
+        result = apply_texture_refinement(result, captures, camera, progress=kwargs.get("progress"),
+                                          **(refine_options or {}))
     return result if materials is None else apply_materials(result, materials)
+
+
+def apply_texture_refinement(result, captures, camera, *, progress=None, **options):
+    """``result`` with its texture refined by differentiable rendering when the refinement is accepted
+    (:func:`.texture_refine.refine_texture`); the refinement's summary goes to
+    ``diagnostics["texture_refinement"]`` and its time to ``timings["refine"]`` either way."""
+    from .texture_refine import refine_texture
+
+    def report(fraction, message):
+        if progress:
+            progress("refine", fraction, message)
+
+    captures = [np.asarray(c, np.float64) for c in captures]
+    refined = refine_texture(result, captures, camera, progress=report, **options)
+    if refined.accepted:
+        result.params.reflectance = refined.texture
+    result.diagnostics["texture_refinement"] = refined.summary()
+    result.timings["refine"] = refined.seconds
+    result.timings["total"] = result.timings.get("total", 0.0) + refined.seconds
+    result.refinement = refined
+    if not refined.accepted:
+        result.warnings.append("the texture refinement did not lower the held-out pixels' residual on both check "
+                               "renders; the classical texture is kept")
+    return result
 
 
 def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, valid=None, texture_size=None,
