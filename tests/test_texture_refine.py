@@ -28,8 +28,9 @@ def test_refinement_lowers_the_residual_and_keeps_region_colours(two_sharp):
     """The refined texture fits the capture better on the pixels it was fitted to *and* on the held-out pixels
     (χ² per value, both check renders, common seeds), so it is accepted; the texels wholly inside one colour region
     keep their colour: median ΔE00 within +0.2 of the classical texture's and the 95th percentile within +0.3
-    (measured +0.11 and −0.01: pure texels next to a boundary are refined from their own pixels, which are noisier
-    than the region mean the classical denoising gave them), and within the bounds of test_pipeline_texture.py."""
+    (pure texels next to a boundary are refined from their own pixels, which are noisier than the region mean the
+    classical denoising gave them: a change of a few tenths is the price, a colour off by a whole ΔE00 would be a
+    fault), and within the bounds of test_pipeline_texture.py."""
     from reflectfit.pipeline.texture_refine import refine_texture
     from reflectfit.sensors import default_camera
 

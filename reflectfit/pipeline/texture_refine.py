@@ -13,44 +13,54 @@ Parameterisation
 Per texel t, S_t(λ) = clip(S⁰_t(λ) + Σ_j c_tj P_j(λ), 0, 1), S⁰ the classical texture and P_j the first
 :data:`COMPONENTS` principal components of the classical texture's own spectra (seen texels, weighted by
 ``seen``; :func:`texture_basis`). Why this basis: a texel on a boundary is an area mixture of the colours on
-either side, and the difference of any two of the texture's colours lies (to the accuracy of the PCA) in the span
-of the texture's principal components, so a texel can move from a mixture to either pure colour; six is the
-number of camera bands, and no more coordinates of a texel are seen by the data; and the components are as smooth
-as the classical spectra (no new spectral detail the bands cannot see). c = 0 is the classical texture. Unseen
-texels are not optimised (c held at 0) and are filled again afterwards from the nearest seen texel (the rule of
-:mod:`.texture`). Memory: the coefficients, Adam's two moments and the texture tensor — for a 512×512 texture
-and 41 wavelengths 3 × 6 MiB + 43 MiB, plus the render's graph (measured in benchmarks/RESULTS_textures.md).
+either side, and the difference of two of the texture's colours lies (to the accuracy of the PCA) in the span of
+its principal components, so a texel can move from a mixture to either pure colour; six is the number of camera
+bands — no more coordinates of a texel are seen by the data; and the components are as smooth as the classical
+spectra. c = 0 is the classical texture. Only texels on or next to a colour boundary of the classical texture
+(:func:`boundary_texels`) and seen at least :data:`SEEN_MIN` are optimised — the classical denoising has already
+given a region's inner texels the region's colour, more precise than their own pixels — and unseen texels are
+filled again afterwards from the nearest seen texel (the rule of :mod:`.texture`). The optimiser works in
+whitened coordinates z, c_t = L_t z_t (:class:`_Coefficients`), in which one unit changes the texel's band
+values by one standard deviation of their classical noise. Memory: J·T coordinates, J² arrays of T for L and the
+texture tensor (T·C) — for a 512×512 texture with 41 wavelengths 6 + 36 + 41 floats per texel, about 90 MiB, plus
+the render's graph (peak RSS measured in benchmarks/RESULTS_textures.md).
 
 Loss
 ----
-ℓ(c) = Σ_{p ∈ fit, k} (I_pk(c) − C_pk)² / σ²_pk / N_fit + λ_R Σ_t ‖c_t‖² / N_fit + λ_TV Σ_{t~t'} ‖c_t − c_t'‖_ε / N_fit,
+ℓ(z) = Σ_{p ∈ fit, k} r_pk² / σ²_pk + λ_R ‖z‖²,
 
-over the fitted pixels (never saturated, shadowed, masked or edge pixels: ``TextureEstimate.rows``) less a
-held-out share :data:`HOLDOUT_SHARE` of them, σ² the classical estimate's noise model a m + b (``noise``), the
-ridge λ_R (:data:`RIDGE`) pulls towards the classical texture where the data say nothing, and λ_TV
-(:data:`TOTAL_VARIATION`) is a smoothed total variation ‖d‖_ε = Σ_j √(d_j² + ε²) − ε between 4-neighbour texels,
-which favours piecewise-constant colour regions with sharp edges. Their strengths were chosen on the benchmark's
-*dev* cases only (benchmarks/RESULTS_textures.md).
+over the fitted pixels (``TextureEstimate.rows``) less a held-out share :data:`HOLDOUT_SHARE` of them; σ² is the
+classical estimate's noise model a m + b at the expected value m (the classical texture's reference render,
+floored at :data:`FLOOR_SHARE` of the median: a capture value clipped at 0 would otherwise get a weight 10⁶ times
+too large); λ_R (:data:`RIDGE`) is a Gaussian prior at the classical texture whose width is the texel's own
+noise (‖z_t‖² = Σ_k (Δx_tk)²/var_tk).
 
-Monte Carlo noise is handled as in :mod:`.refine`: each iteration renders a primal image with one seed (the
-residual) and a differentiable one with an independent seed, and back-propagates Σ detach(W r) · I_b, whose
-gradient is unbiased. Adam (``mi.ad.Adam``) with a linearly decaying learning rate; the result is the mean of the
-last quarter of the iterates (Polyak–Ruppert averaging).
+Monte Carlo noise
+-----------------
+Renders of the six bands at a few spp carry spectral Monte Carlo noise tens of times the capture's noise
+variance. Two measures keep it out of the fit. The residual uses a control variate:
+r(z) = I_s(z) + (R̄⁰ − I_s(0)) − C, with I_s a render at a fixed seed and :data:`DEFAULT_SPP` spp and R̄⁰ the
+classical texture's render at :data:`REFERENCE_SPP` spp — the difference I_s(z) − I_s(0) of two renders with the
+same samples has the noise of the *change* only. The gradient comes from a differentiable render with a seed
+independent of r's, through the surrogate Σ detach(2 w r) · I_b, so it is unbiased (as in :mod:`.refine`). Plain
+gradient descent (``mi.ad.SGD``) in z, its step set once from the curvature along the first gradient (a second
+difference of the fixed-seed loss, :func:`_curvature_step`) times :data:`LEARNING_RATE`, decaying linearly to
+5 %; the result is the mean of the iterates after :data:`AVERAGE_FROM` of them (Polyak–Ruppert averaging).
 
 Acceptance (a held-out check)
 -----------------------------
-With as many coefficients as data values per texel the fit could follow the capture's noise. So a random share
-:data:`HOLDOUT_SHARE` of the fitted pixels (fixed seed) never enters the loss, and the refined texture is kept only
-when the noise-weighted residual of those held-out pixels is lower than the classical texture's on each of two
-independent check renders (:data:`CHECK_SPP`, a seed common to both textures so that their Monte Carlo noise
-cancels in the comparison), and the residual of the fitted pixels is lower too. The residuals are reported per
-value in noise units (χ² per value; the render's own Monte Carlo variance adds to it).
+With as many coordinates as data values per texel the fit could follow the capture's noise. So the held-out
+pixels (a random share :data:`HOLDOUT_SHARE`, fixed seed) never enter the loss, and the refined texture is kept
+only when the noise-weighted residual of those pixels *and* of the fitted ones is lower than the classical
+texture's on each of two independent check renders (:data:`CHECK_SPP`, each with a seed common to both textures
+so that their Monte Carlo noise cancels in the comparison). Residuals are reported as χ² per value (the render's
+Monte Carlo variance adds to them).
 
 References
 ----------
 Nimier-David, M., Vicini, D., Zeltner, T. & Jakob, W. (2019), "Mitsuba 2: a retargetable forward and inverse
-renderer", ACM TOG 38(6); Kingma, D. & Ba, J. (2015), "Adam"; Rudin, L., Osher, S. & Fatemi, E. (1992),
-"Nonlinear total variation based noise removal algorithms", Physica D 60 (total variation).
+renderer", ACM TOG 38(6); Polyak, B. T. & Juditsky, A. B. (1992), "Acceleration of stochastic approximation by
+averaging", SIAM J. Control Optim. 30(4).
 """
 
 import math
@@ -69,7 +79,7 @@ __all__ = ["TextureRefineResult", "refine_texture", "texture_basis", "COMPONENTS
 
 #: Principal components of the texture's own spectra per texel (the camera's band count).
 COMPONENTS = 6
-#: Adam iterations.
+#: Gradient-descent iterations.
 DEFAULT_ITERATIONS = 48
 #: Samples per pixel of each of the two renders per iteration.
 DEFAULT_SPP = 4
@@ -110,13 +120,18 @@ class TextureRefineResult:
         The refined texture whether accepted or not.
     accepted : bool
     loss_history : list of float
-        ℓ's data term (χ² per fitted value, primal render) at each iteration.
+        ℓ's data term (χ² per fitted value, control-variate residual) at each iteration.
     check : dict
         χ² per value of the check renders: ``{"fit": {"classical": [..], "refined": [..]}, "held_out": {...}}``,
         one entry per check seed.
     iterations, spp, check_spp : int
     seconds : float
     components : int
+    ridge : float
+    refined_texels : int
+        Texels optimised (boundary texels seen at least :data:`SEEN_MIN`).
+    step_scale : float
+        1/κ of :func:`_curvature_step`.
     """
 
     texture: object
@@ -441,7 +456,7 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
         The captures it was estimated from (band values in the camera's band order).
     camera : reflectfit.sensors.Camera
     iterations : int
-        Adam iterations (0: only the check, which then keeps the classical texture).
+        Gradient-descent iterations (0: only the check, which then keeps the classical texture).
     spp : int
         Samples per pixel of each of the two renders per iteration.
     check_spp : int
@@ -456,7 +471,7 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
     components : int
         Principal components of the texture's spectra per texel (1 … number of wavelengths).
     learning_rate : float
-        Adam's initial step (coefficient units).
+        Initial step as a share of the Newton step along the first gradient.
     seed : int
         Base seed of the renders and of the held-out pixel draw.
     progress : callable, optional
