@@ -64,6 +64,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--lamps", type=int, default=20, help="measured held-in lamps (and half as many of each "
                     "synthetic kind)")
+    ap.add_argument("--stage", choices=("gp", "family"), default="gp",
+                    help="gp: the smooth candidate's and the correction's settings (default); family: the families' "
+                    "prior log-weights (settings.FAMILY_LOG_PRIOR), the GP settings as shipped")
     args = ap.parse_args()
     cams = []
     for path in ("scenes/cameras/default_six_band.csv", "scenes/cameras/alt_six_band.csv"):
@@ -74,6 +77,9 @@ def main():
     print("| stage | smooth amplitude | smooth length nm | correction amplitude | correction length nm "
           "| mean white ΔE00 (criterion) | Σ log evidence | median white ΔE00 | median smoothed angle ° |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
+
+    if args.stage == "family":
+        return family_stage(lamps, cams)
 
     seen = {}
 
@@ -97,6 +103,72 @@ def main():
                 key=lambda p: run("correction", sa, sl, p[0], p[1]))
     print(f"\nchosen: SMOOTH_AMPLITUDE = {sa}, SMOOTH_LENGTH_NM = {sl}, CORRECTION_AMPLITUDE = {best2[0]}, "
           f"CORRECTION_LENGTH_NM = {best2[1]}")
+
+
+def _all_fits(lamps, cams):
+    """Every candidate's fit for every held-in lamp (the fits do not depend on the families' prior weights)."""
+    from reflectfit.spectral.common import band_sigma
+    from reflectfit.spectral.illuminant import ILLUMINANT_METHODS
+    from reflectfit.spectral.illuminant._candidate import fit_candidate
+
+    out = []
+    allm = measured_candidates()
+    for i, (name, e, is_measured) in enumerate(lamps):
+        cam, A = cams[i % len(cams)]
+        exclude = tuple(k for k, v in allm.items() if sc.spectral_angle_deg(v, e) < 3.0) if is_measured else None
+        measured = measured_candidates(exclude, near_duplicate_deg=3.0) if is_measured else measured_candidates()
+        s = A @ e
+        sigma = band_sigma(s, None)
+        cands = [c for m in ILLUMINANT_METHODS.values() for c in m(A, s, sigma, measured=measured)]
+        fits = [fit_candidate(c, A, s, sigma) for c in cands]
+        out.append((e, [f.candidate.family for f in fits], np.array([f.log_evidence for f in fits]),
+                    np.array([f.spectrum for f in fits])))
+    return out
+
+
+def _white_errors(fits, offsets):
+    des = []
+    for e, fam, logz, spectra in fits:
+        z = logz + np.array([offsets.get(f, 0.0) for f in fam])
+        w = np.exp(z - z.max())
+        w /= w.sum()
+        keep = w >= 1e-4
+        E = (w[keep] @ spectra[keep]) / w[keep].sum()
+        des.append(sc.white_point_delta_e00(E, e))
+    return np.array(des)
+
+
+def family_stage(lamps, cams):
+    """Coordinate search over the families' prior log-weights (two passes over the families), criterion the mean
+    white-point ΔE00 of the held-in lamps; a weight changes only if that lowers the criterion by ≥ 1 %.  The
+    candidates are fitted once with the weights at 0 (their evidence does not otherwise depend on them)."""
+    fits = _all_fits(lamps, cams)
+    families = ("led", "daylight", "planck", "library", "mixture", "smooth")
+    offsets = {f: 0.0 for f in families}
+    groups = [("measured", [m for _, _, m in lamps]), ("synthetic", [not m for _, _, m in lamps])]
+    base = _white_errors(fits, offsets)
+    print("\n| pass | family | log-weight | mean white ΔE00 (criterion) | median | 90th |")
+    print("|---|---|---:|---:|---:|---:|")
+    print(f"| — | all | 0 | {base.mean():.3f} | {np.median(base):.3f} | {np.percentile(base, 90):.3f} |", flush=True)
+    for p in (1, 2):
+        for fam in families:
+            current = _white_errors(fits, offsets)
+            best = (offsets[fam], current.mean(), current)
+            for v in (-4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0):
+                d = _white_errors(fits, dict(offsets, **{fam: v}))
+                if d.mean() < best[1] - 1e-9:
+                    best = (v, d.mean(), d)
+            if best[1] > 0.99 * current.mean():         # a tie: keep the current weight
+                best = (offsets[fam], current.mean(), current)
+            offsets[fam] = best[0]
+            print(f"| {p} | {fam} | {best[0]:g} | {best[1]:.3f} | {np.median(best[2]):.3f} "
+                  f"| {np.percentile(best[2], 90):.3f} |", flush=True)
+    final = _white_errors(fits, offsets)
+    for label, sel in groups:
+        sel = np.array(sel)
+        print(f"\n{label} held-in lamps: mean white ΔE00 {base[sel].mean():.3f} → {final[sel].mean():.3f}, 90th "
+              f"{np.percentile(base[sel], 90):.3f} → {np.percentile(final[sel], 90):.3f}")
+    print(f"\nchosen: FAMILY_LOG_PRIOR = {dict((k, v) for k, v in offsets.items() if v)}")
 
 
 if __name__ == "__main__":

@@ -23,7 +23,8 @@ Methods (the registry :data:`ILLUMINANT_METHODS`, one module each, in the manner
 
 Every parametric and measured candidate carries a small smooth multiplicative correction (a Gaussian process
 on ln E, :mod:`._candidate`), so that every candidate can reproduce the band values; the evidence weighs how
-much prior mass each needs to.  The settings (:mod:`.settings`) were chosen on held-in data only.
+much prior mass each needs to; the families' prior weights (:data:`.settings.FAMILY_LOG_PRIOR`) and every other
+setting (:mod:`.settings`) were chosen by cross-validation on held-in data only.
 
 The returned estimate reproduces the band values within their noise, or says it does not
 (:attr:`IlluminantEstimate.explained`, per-band :attr:`IlluminantEstimate.chi2`).
@@ -39,7 +40,7 @@ import numpy as np
 from ...errors import InputError
 from ...spectra import GRID_NM, Spectrum
 from ..common import band_matrix, band_sigma, check_band_values, posterior_interval
-from . import daylight, led, library, planck, smooth
+from . import daylight, led, library, planck, settings, smooth
 from .library import HELD_OUT_TEST_SPECTRA, NEAR_DUPLICATE_DEG, measured_candidates
 
 __all__ = ["IlluminantEstimate", "estimate_illuminant", "fixed_illuminant", "illuminant_refinement_basis",
@@ -156,7 +157,10 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
     cands = [c for m in methods for c in ILLUMINANT_METHODS[m](A, s, sigma, measured=measured)]
     from ._candidate import fit_candidate
 
-    fits = sorted((fit_candidate(c, A, s, sigma) for c in cands), key=lambda f: -f.log_evidence)
+    fits = [fit_candidate(c, A, s, sigma) for c in cands]
+    for f in fits:
+        f.log_evidence += settings.FAMILY_LOG_PRIOR.get(f.candidate.family, 0.0)
+    fits.sort(key=lambda f: -f.log_evidence)
     return _summarise(fits, A, s, sigma, n_samples, seed)
 
 

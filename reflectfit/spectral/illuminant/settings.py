@@ -9,7 +9,8 @@ cameras, over a grid).  Its output is recorded in ``benchmarks/RESULTS_generalis
 """
 
 __all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "CORRECTION_AMPLITUDE", "CORRECTION_LENGTH_NM",
-           "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM", "PHOSPHOR_COMPONENTS"]
+           "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM", "PHOSPHOR_COMPONENTS",
+           "FAMILY_LOG_PRIOR"]
 
 #: Gaussian-process prior of the ``smooth`` candidate on ln E(λ): amplitude (natural-log units) and
 #: squared-exponential length scale (nm).
@@ -32,3 +33,14 @@ MIXTURE_TOP = 5
 #: cross-validation over the measured pc-LEDs preferred 40 nm and 4 components; see RESULTS_spectral_priors.md).
 PHOSPHOR_EDGE_NM = 40.0
 PHOSPHOR_COMPONENTS = 4
+
+#: Prior log-weights of the candidate families (natural log, added to every candidate of the family; a family not
+#: listed has 0): the complexity weights between families.  ``tools/fit_illuminant_settings.py --stage family``
+#: (coordinate search over −4…8 per family on held-in lamps, an option kept only if it lowers their mean white-point
+#: ΔE00 by ≥ 1 %) chose the measured library's +4: held-in mean 0.998 → 0.864 (measured lamps' 90th percentile
+#: 4.39 → 2.50, synthetic LEDs' 2.67 → 2.26) but synthetic smooth lamps' 90th 0.16 → 0.42 — and on the project's
+#: daylight test spectra, which no held-in lamp resembles, it is far worse (default camera: D65 0.52° → 6.21° and
+#: white ΔE00 0.20 → 1.40, D75 0.64° → 10.68°; FL7 3.71 → 1.67).  So it is **not** applied: all weights are 0.
+#: The held-in criterion does not see the commonest lamp's loss; a held-in set with measured daylights is the next
+#: step (benchmarks/RESULTS_generalisation.md).
+FAMILY_LOG_PRIOR = {}

@@ -27,7 +27,10 @@ import numpy as np
 
 __all__ = ["local_posterior", "NEIGHBOURS"]
 
-NEIGHBOURS = 150          # training spectra in the local statistics
+#: Training spectra in the local statistics: chosen by tools/fit_reflectance_settings.py (held-in Munsell and
+#: TM-30 sets left out in turn, synthetic spectra of a training seed, held-in lamps; mean ΔE00 under D65:
+#: 50 → 0.748, 150 → 0.661, 400 → 0.622, all → 0.623; the ridge 1e-6…1e-4 changed it by < 0.011).
+NEIGHBOURS = 400
 _RIDGE = 1e-5             # added to the local covariance (reflectance², per wavelength)
 _SMOOTH = 2e-3            # weight of the second-difference prior (relative to the covariance prior)
 _BOUND_TOL = 0.01         # an unconstrained estimate this far outside 0..1 is redone with the bounds
@@ -37,7 +40,7 @@ def _second_difference(W):
     return np.diff(np.eye(W), 2, axis=0)
 
 
-def local_posterior(b, sigma_b, G, basis, *, neighbours=NEIGHBOURS, bounded=True):
+def local_posterior(b, sigma_b, G, basis, *, neighbours=None, bounded=True):
     """Posterior mean and covariance of S for band values ``b`` (K,) with std. deviations ``sigma_b`` (K,).
 
     Parameters
@@ -47,8 +50,8 @@ def local_posterior(b, sigma_b, G, basis, *, neighbours=NEIGHBOURS, bounded=True
     G : array of shape (K, W)
         ``A · diag(E)``: band values of a reflectance under the illuminant.
     basis : ReflectanceBasis
-    neighbours : int
-        Training spectra in the local statistics.
+    neighbours : int, optional
+        Training spectra in the local statistics (default :data:`NEIGHBOURS`).
     bounded : bool
         Redo an out-of-bounds mean with the bounds 0 ≤ S ≤ 1.
 
@@ -59,6 +62,7 @@ def local_posterior(b, sigma_b, G, basis, *, neighbours=NEIGHBOURS, bounded=True
     """
     from scipy.optimize import lsq_linear
 
+    neighbours = NEIGHBOURS if neighbours is None else neighbours
     R = basis.spectra()
     P = (G @ basis.mean)[None, :] + basis.coefficients @ (G @ basis.components).T   # (N, K) = R Gᵀ
     a = (P @ b) / np.maximum(np.einsum("ij,ij->i", P, P), 1e-300)
