@@ -36,11 +36,11 @@ PHOSPHOR_COMPONENTS = 4
 
 #: Prior log-weights of the candidate families (natural log, added to every candidate of the family; a family not
 #: listed has 0): the complexity weights between families.  ``tools/fit_illuminant_settings.py --stage family``
-#: (coordinate search over −4…8 per family on held-in lamps, an option kept only if it lowers their mean white-point
-#: ΔE00 by ≥ 1 %) chose the measured library's +4: held-in mean 0.998 → 0.864 (measured lamps' 90th percentile
-#: 4.39 → 2.50, synthetic LEDs' 2.67 → 2.26) but synthetic smooth lamps' 90th 0.16 → 0.42 — and on the project's
-#: daylight test spectra, which no held-in lamp resembles, it is far worse (default camera: D65 0.52° → 6.21° and
-#: white ΔE00 0.20 → 1.40, D75 0.64° → 10.68°; FL7 3.71 → 1.67).  So it is **not** applied: all weights are 0.
-#: The held-in criterion does not see the commonest lamp's loss; a held-in set with measured daylights is the next
-#: step (benchmarks/RESULTS_generalisation.md).
+#: (coordinate search over −4…8 per family on 120 held-in lamps, two passes, an option kept only if it lowers their
+#: mean white-point ΔE00 by ≥ 1 %) chose daylight −1, library −4, mixture +8: held-in mean 0.998 → 0.833 (measured
+#: held-in lamps' 90th percentile 4.39 → 3.27; synthetic 1.50 → 1.66).  On the project's daylight test spectra,
+#: which no held-in lamp resembles, it is much worse (default camera: D65 0.52° → 2.32°, white ΔE00 0.20 → 0.69;
+#: D75 0.64° → 7.66°, 0.21 → 1.67), though FL7 improves (3.71 → 1.20).  A first pass with the grid capped at +4
+#: chose library +4 (D65 6.21°).  So it is **not** applied: all weights are 0.  The held-in criterion does not see
+#: the commonest lamp's loss; a held-in set with measured daylights is the next step.
 FAMILY_LOG_PRIOR = {}
