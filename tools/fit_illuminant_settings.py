@@ -32,7 +32,7 @@ from reflectfit.spectral.illuminant import _candidate, estimate_illuminant, sett
 from reflectfit.spectral.illuminant.library import measured_candidates  # noqa: E402
 
 
-def held_in(n, seed=1000):
+def held_in(n, seed=1000, daylights=0):
     rng = np.random.default_rng(seed)
     measured = measured_candidates()
     names = sorted(measured)
@@ -40,6 +40,11 @@ def held_in(n, seed=1000):
     lamps = [(names[i], measured[names[i]], True) for i in pick]
     lamps += [(f"smooth {i}", e, False) for i, e in enumerate(smooth_lamps(n // 2, seed))]
     lamps += [(f"led {i}", e, False) for i, e in enumerate(phosphor_leds(n // 2, seed + 1))]
+    if daylights:
+        from reflectfit.spectral.illuminant.daylight import daylight_spectrum
+
+        lamps += [(f"daylight {T:.0f} K", daylight_spectrum(T), False)
+                  for T in rng.uniform(4000.0, 10000.0, daylights)]
     return lamps
 
 
@@ -67,12 +72,14 @@ def main():
     ap.add_argument("--stage", choices=("gp", "family"), default="gp",
                     help="gp: the smooth candidate's and the correction's settings (default); family: the families' "
                     "prior log-weights (settings.FAMILY_LOG_PRIOR), the GP settings as shipped")
+    ap.add_argument("--daylights", type=int, default=0, help="also CIE daylights of random CCT (4000–10000 K) among "
+                    "the held-in lamps")
     args = ap.parse_args()
     cams = []
     for path in ("scenes/cameras/default_six_band.csv", "scenes/cameras/alt_six_band.csv"):
         cam = load_camera(path)
         cams.append((cam, sc.band_matrix(cam)))
-    lamps = held_in(args.lamps)
+    lamps = held_in(args.lamps, daylights=args.daylights)
     print(f"{len(lamps)} held-in lamps, cameras alternating\n")
     print("| stage | smooth amplitude | smooth length nm | correction amplitude | correction length nm "
           "| mean white ΔE00 (criterion) | Σ log evidence | median white ΔE00 | median smoothed angle ° |")

@@ -42,5 +42,8 @@ PHOSPHOR_COMPONENTS = 4
 #: which no held-in lamp resembles, it is much worse (default camera: D65 0.52° → 2.32°, white ΔE00 0.20 → 0.69;
 #: D75 0.64° → 7.66°, 0.21 → 1.67), though FL7 improves (3.71 → 1.20).  A first pass with the grid capped at +4
 #: chose library +4 (D65 6.21°).  So it is **not** applied: all weights are 0.  The held-in criterion does not see
-#: the commonest lamp's loss; a held-in set with measured daylights is the next step.
+#: the commonest lamp's loss.  With 20 CIE daylights (4000–10000 K) added to the held-in lamps (``--daylights 20``)
+#: it chose daylight +1, planck −2, library −4, mixture +8 (held-in mean 0.880 → 0.765): D65 unchanged (0.52°),
+#: D50 0.61° → 0.18°, but D75 0.64° → 2.12°, HP4 white 0.47 → 1.85, LED-B5 1.59° → 2.53°; not applied either
+#: (numbers in benchmarks/RESULTS_generalisation.md).
 FAMILY_LOG_PRIOR = {}
