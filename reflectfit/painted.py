@@ -130,17 +130,6 @@ def textured_params(texture_path, texture, *, alpha=0.35, beta=3.0, gamma=0.12, 
                        illuminant=Spectrum(GRID_NM, E, name=f"{illuminant}"))
 
 
-def _lab(S, wavelengths_nm, illuminant="D65"):
-    import colour
-
-    from .textures import texture_xyz
-
-    tex = ReflectanceTexture(wavelengths_nm, S[None, :, :], None)
-    xyz = texture_xyz(tex, illuminant)[0]
-    white = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
-    return colour.XYZ_to_Lab(xyz, white)
-
-
 def texel_delta_e00(estimate, truth_fn, mask, *, illuminant="D65"):
     """Per-texel CIEDE2000 of the estimated body colour against the truth under ``illuminant`` (CIE 1931 2°),
     after one global scale of the estimate (least squares over the ``mask`` texels, 400–700 nm).
@@ -157,7 +146,7 @@ def texel_delta_e00(estimate, truth_fn, mask, *, illuminant="D65"):
     -------
     (delta_e (M,), scale)
     """
-    import colour
+    from .textures import reflectance_delta_e00
 
     W, H = estimate.width, estimate.height
     ys, xs = np.nonzero(mask)
@@ -166,8 +155,7 @@ def texel_delta_e00(estimate, truth_fn, mask, *, illuminant="D65"):
     true = truth_fn((xs + 0.5) / W, (ys + 0.5) / H, wl)
     vis = (wl >= 400) & (wl <= 700)
     k = float(np.sum(est[:, vis] * true[:, vis]) / np.sum(est[:, vis] ** 2))
-    de = colour.delta_E(_lab(k * est, wl, illuminant), _lab(true, wl, illuminant), method="CIE 2000")
-    return np.asarray(de), k
+    return reflectance_delta_e00(k * est, true, wl, illuminant), k
 
 
 def truth_function(pattern, colours, *, softness=0.0):

@@ -19,7 +19,8 @@ import numpy as np
 from .errors import InputError
 from .spectra import Spectrum
 
-__all__ = ["ReflectanceTexture", "texture_srgb", "texture_xyz", "TEXTURE_WAVELENGTHS_NM", "DEFAULT_FILENAME"]
+__all__ = ["ReflectanceTexture", "texture_srgb", "texture_xyz", "reflectance_lab", "reflectance_delta_e00",
+           "TEXTURE_WAVELENGTHS_NM", "DEFAULT_FILENAME"]
 
 #: Wavelengths (nm) of the channels of a texture written by reflectfit: 400–700 nm every 10 nm (SPEC §7).
 TEXTURE_WAVELENGTHS_NM = np.arange(400.0, 700.0 + 1e-9, 10.0)
@@ -173,6 +174,25 @@ def texture_xyz(texture, illuminant="D65"):
     E = illuminant if isinstance(illuminant, Spectrum) else named_illuminant(illuminant)
     e = E(wl)
     return XYZ_on_grid(texture.at(wl), wl, illuminant=e) / XYZ_on_grid(e, wl)[1]
+
+
+def reflectance_lab(values, wavelengths_nm, illuminant="D65"):
+    """CIE L*a*b* (N, 3) of reflectances ``values`` (N, C) on ``wavelengths_nm`` under ``illuminant`` (a
+    colour-science name or a Spectrum; CIE 1931 2°), the reference white being a perfect reflector under it."""
+    import colour
+
+    tex = ReflectanceTexture(wavelengths_nm, np.asarray(values, float)[None, :, :], None)
+    white = ReflectanceTexture(wavelengths_nm, np.ones((1, 1, len(wavelengths_nm))), None)
+    white_xy = colour.XYZ_to_xy(texture_xyz(white, illuminant)[0, 0])
+    return colour.XYZ_to_Lab(texture_xyz(tex, illuminant)[0], white_xy)
+
+
+def reflectance_delta_e00(a, b, wavelengths_nm, illuminant="D65"):
+    """CIEDE2000 (N,) between reflectances ``a`` and ``b`` (N, C) on ``wavelengths_nm`` under ``illuminant``."""
+    import colour
+
+    return np.asarray(colour.delta_E(reflectance_lab(a, wavelengths_nm, illuminant),
+                                     reflectance_lab(b, wavelengths_nm, illuminant), method="CIE 2000"), float)
 
 
 def texture_srgb(texture, illuminant="D65"):

@@ -379,23 +379,11 @@ class TextureMaterials:
         return [f"w{m}" for m in range(self.count)] + ["seen"]
 
 
-def _texel_lab(values, wavelengths_nm, illuminant="D65"):
-    """CIE L*a*b* (N, 3) under ``illuminant`` (white: a reflectance of 1) of reflectances ``values`` (N, C)."""
-    import colour
-
-    from ..textures import ReflectanceTexture, texture_xyz
-
-    tex = ReflectanceTexture(wavelengths_nm, np.asarray(values, float)[None, :, :], None)
-    white = colour.CCS_ILLUMINANTS["CIE 1931 2 Degree Standard Observer"]["D65"]
-    return colour.XYZ_to_Lab(texture_xyz(tex, illuminant)[0], white)
-
-
 def material_delta_e00(a, b, wavelengths_nm, illuminant="D65"):
-    """CIEDE2000 (N,) between reflectances ``a`` and ``b`` (N, C) on ``wavelengths_nm`` under ``illuminant``."""
-    import colour
+    """CIEDE2000 (N,) between reflectances ``a`` and ``b`` (N, C) (:func:`reflectfit.textures.reflectance_delta_e00`)."""
+    from ..textures import reflectance_delta_e00
 
-    return np.asarray(colour.delta_E(_texel_lab(a, wavelengths_nm, illuminant),
-                                     _texel_lab(b, wavelengths_nm, illuminant), method="CIE 2000"), float)
+    return reflectance_delta_e00(a, b, wavelengths_nm, illuminant)
 
 
 def apply_materials(estimate, count):
