@@ -207,3 +207,23 @@ def test_bad_texture_file_is_one_line(tmp_path):
     with pytest.raises(Exception) as info:
         mi.load_dict({"type": "spectral_bitmap", "filename": str(tmp_path / "missing.exr")})
     assert "missing.exr" in str(info.value)
+
+
+def test_object_keys_find_the_texture_tensor(tmp_path):
+    """``LoadedScene.object_keys`` gives a textured reflectance's ``….reflectance.data`` tensor (the parameter an
+    optimisation in texture space writes), a uniform one's spectrum values otherwise — the same lookup as α's."""
+    from reflectfit import painted
+    from reflectfit.forward import load_scene
+    from reflectfit.sensors import default_camera
+
+    from pathlib import Path
+
+    repo = Path(__file__).resolve().parents[1]
+    scene = repo / "scenes" / "painted_sphere.xml"
+    tex, _ = painted.painted_texture("two", ["dark skin", "foliage"], size=(16, 8))
+    params = painted.textured_params(tmp_path / "tex.exr", tex)
+    keys = load_scene(scene, default_camera(), params).object_keys()
+    assert keys["reflectance"].endswith("reflectance.data"), keys
+    assert keys["alpha"][: -len("alpha")] == keys["reflectance"][: -len("reflectance.data")]
+    uniform = load_scene(repo / "scenes" / "sphere.xml", default_camera()).object_keys()
+    assert not uniform["reflectance"].endswith(".data"), uniform

@@ -198,10 +198,8 @@ class _Target:
         self.loaded = reload_with_params(loaded, params, differentiable=True)
         mi.render(self.loaded.scene, spp=1)               # prepares the film (its channel order)
         self.params = mi.traverse(self.loaded.scene)
-        # the texture's tensor sits under the BSDF's own prefix (found from the BSDF object, as its alpha)
-        alpha_key = self.loaded.object_keys(self.params).get("alpha") or ""
-        key = alpha_key[: len(alpha_key) - len("alpha")] + "reflectance.data"
-        if not alpha_key or key not in self.params.keys():
+        key = self.loaded.object_keys(self.params).get("reflectance") or ""
+        if not key.endswith(".data"):
             raise InputError(f"{loaded.path}: the object's reflectance is not a spectral_bitmap texture in the "
                              "scene, so the texture cannot be refined")
         self.key = key

@@ -289,12 +289,12 @@ def traverse_keys(scene_params, prefix=""):
     dict
         Of the names in :data:`PARAMETERS` found: ``alpha``, ``beta``, ``gamma`` → their key; ``n`` and
         ``reflectance`` → the key of their values (``….value`` of a uniform spectrum, ``….values`` of a regular
-        one, or the name itself).
+        one, ``….data`` — the (H, W, C) tensor — of a ``spectral_bitmap`` texture, or the name itself).
     """
     keys = set(scene_params.keys())
     out = {}
     for name in PARAMETERS:
-        for key in (f"{prefix}{name}", f"{prefix}{name}.value", f"{prefix}{name}.values"):
+        for key in (f"{prefix}{name}", f"{prefix}{name}.value", f"{prefix}{name}.values", f"{prefix}{name}.data"):
             if key in keys:
                 out[name] = key
                 break
