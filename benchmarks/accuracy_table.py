@@ -193,9 +193,8 @@ def metrics(result, truth, truth_scenes, camera, defaults, spp=1024, seed=4242):
     }
 
 
-def run_case(case, camera, tmpdir):
-    from reflectfit.pipeline.estimate import estimate
-
+def case_captures(case, camera, tmpdir):
+    """The case's truth, camera, scene files, loaded scenes, captures and saturation level (simulated)."""
     if case.get("camera") and case["camera"] != "shifted":
         from reflectfit.sensors import Camera
 
@@ -233,10 +232,20 @@ def run_case(case, camera, tmpdir):
             img = np.minimum(img, sat)
         captures.append(img)
     scenes = [load_scene(p, camera, defaults=defaults) for p in paths]
+    return dict(truth=truth, camera=camera, paths=paths, scenes=scenes, captures=captures, saturation=sat,
+                defaults=defaults)
+
+
+def run_case(case, camera, tmpdir):
+    from reflectfit.pipeline.estimate import estimate
+
+    c = case_captures(case, camera, tmpdir)
+    truth, camera, paths, scenes, captures, sat, defaults = (c[k] for k in ("truth", "camera", "paths", "scenes",
+                                                                             "captures", "saturation", "defaults"))
     t0 = time.perf_counter()
     given = truth.illuminant if case.get("given_illuminant") else None
     result = estimate(captures, scenes, camera, saturation=sat, progress=False,
-                      refine_iterations=case.get("iterations"), illuminant=given)
+                      refine_iterations=case.get("iterations"), illuminant=given, texture_check=True)
     elapsed = time.perf_counter() - t0
     m = metrics(result, truth, paths, camera, defaults)
     m["camera"] = case.get("camera_name", "default")

@@ -231,10 +231,11 @@ def run_job(job, out_dir, *, threads=None, variant=None, options=None):
 
 
 def _estimate_job(job, out, options):
-    """``reflectfit estimate`` for one job (the same calls as :mod:`reflectfit.commands.estimate`)."""
-    from .pipeline.estimate import estimate, load_inputs
+    """``reflectfit estimate`` for one job (the same calls as :mod:`reflectfit.commands.estimate`: one reflectance,
+    or a reflectance texture when the object has UVs and the evidence says its body colour varies)."""
+    from .pipeline.estimate import load_inputs
     from .pipeline.regions import read_mask
-    from .pipeline.report import write_outputs
+    from .pipeline.uniform_or_textured import estimate_object, write_object_outputs
     from .sensors import load_camera
 
     camera = load_camera(job.camera)
@@ -244,9 +245,9 @@ def _estimate_job(job, out, options):
         mask = read_mask(job.mask, (scenes[0].width, scenes[0].height))
         if any((s.width, s.height) != (scenes[0].width, scenes[0].height) for s in scenes):
             raise InputError(f"{job.mask}: one mask for captures of different sizes")
-    result = estimate(captures, scenes, camera, saturation=job.saturation, mask=mask, progress=False,
-                      capture_names=list(job.captures), **options)
-    files, quality = write_outputs(result, out)
+    result = estimate_object(captures, scenes, camera, saturation=job.saturation, mask=mask, progress=False,
+                             capture_names=list(job.captures), **options)
+    files, quality = write_object_outputs(result, captures, camera, out)
     return result.params, quality
 
 

@@ -95,8 +95,9 @@ def test_uniform_object_is_found_uniform(tmp_path):
 
 @pytest.mark.slow
 def test_estimate_command_textured_end_to_end(tmp_path):
-    """``reflectfit estimate --auto-texture`` on a textured capture finds it textured and writes the texture outputs; the fitted params render under
-    a new illuminant; --textured on the vase (no UVs) is one line."""
+    """``reflectfit estimate`` (no flag: the evidence decides, pipeline/texture_decision.py) on a textured capture
+    finds it textured, says so, and writes the texture outputs (refined by default); the fitted params render
+    under a new illuminant; --textured on the vase (no UVs) is one line."""
     from reflectfit.params import read_params
     from reflectfit.sensors import write_exr
 
@@ -104,8 +105,9 @@ def test_estimate_command_textured_end_to_end(tmp_path):
     write_exr(tmp_path / "cap.exr", cap, [f"F{w}" for w in (420, 465, 515, 565, 615, 665)])
     out = tmp_path / "fit"
     r = run_cli("estimate", tmp_path / "cap.exr", "--scene", scene, "--out", out, "--saturation",
-                info["saturation"], "--texture-size", 80, 40, "--auto-texture")
+                info["saturation"], "--texture-size", 80, 40)
     assert r.returncode == 0, r.stderr
+    assert "textured object:" in r.stderr and "texture refinement" in r.stdout, (r.stdout, r.stderr)
     for f in ("params.json", "reflectance.exr", "texture.png", "seen.png", "fitted.exr", "delta_e.png",
               "render_A.png", "render_FL11.png", "new_view.png", "report.md"):
         assert (out / f).is_file(), f

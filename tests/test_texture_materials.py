@@ -229,7 +229,6 @@ def test_estimate_command_writes_the_materials(two_colour, tmp_path):
     (["--textured", "--materials", "0"], "'0' must be > 0"),
     (["--textured", "--materials", "-3"], "'-3' must be > 0"),
     (["--textured", "--materials", "two"], "'two' is not an integer"),
-    (["--materials", "2"], "--materials applies to a textured estimate"),
     (["--uniform", "--materials", "2"], "--materials applies to a textured estimate"),
     (["--auto-texture", "--refine-light", "--materials", "2"], "--refine-light"),
     (["--textured", "--texture-size", "2", "1", "--materials", "3"], "more materials than the 2 texels"),

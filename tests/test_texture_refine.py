@@ -105,11 +105,10 @@ def test_render_gradient_wrt_texture_coefficients_matches_finite_difference(two_
 
 
 def test_refine_texture_needs_a_texture(tmp_path):
-    """--refine-texture without --textured/--auto-texture, or with --materials: one line on stderr, exit 2, and
-    nothing written."""
+    """--refine-texture with --uniform, or with --materials: one line on stderr, exit 2, and nothing written."""
     scene = REPO / "scenes" / "painted_sphere.xml"
     out = tmp_path / "fit"
-    r = run_cli("estimate", tmp_path / "cap.exr", "--scene", scene, "--out", out, "--refine-texture")
+    r = run_cli("estimate", tmp_path / "cap.exr", "--scene", scene, "--out", out, "--uniform", "--refine-texture")
     assert r.returncode == 2
     assert_one_line_error(r, "--refine-texture applies to a textured estimate")
     r = run_cli("estimate", tmp_path / "cap.exr", "--scene", scene, "--out", out, "--textured", "--refine-texture",

@@ -4,12 +4,13 @@
     reflectfit estimate CAPTURE.exr [CAPTURE2.exr ...] --scene SCENE.xml [SCENE2.xml ...]
                         [--camera CAMERA.csv] --out DIR [--saturation V] [--mask MASK.png|.exr]
                         [--full-well E [--read-noise E] | --noise-weights] [--illuminant SPD.csv|NAME]
-                        [--textured [--texture-size W H] [--materials K | --refine-texture] | --auto-texture | --uniform]
+                        [--textured | --uniform] [--texture-size W H] [--materials K | --no-refine-texture]
 
 Writes DIR/params.json, DIR/fitted.exr, DIR/residual.exr/.png, DIR/spectra.png, DIR/convergence.png,
 DIR/regions.png and DIR/report.md (see :mod:`reflectfit.pipeline.report`); progress is shown on a terminal.
 """
 
+import argparse
 import sys
 
 from ._common import nonneg_float, nonneg_int, positive_float, positive_int
@@ -24,8 +25,8 @@ def add_parser(sub):
                        description="Fit α, β, γ, n, S(λ) and E(λ) of the spectral Torrance–Sparrow model to one or "
                        "several captures of the object (BSDF id=\"object\") in the given scene(s); several "
                        "captures (light or view moved, one scene each, same order) are fitted jointly. One "
-                       "reflectance S(λ) by default (SPEC §3); --textured estimates a reflectance texture (SPEC §7, "
-                       "docs/textures.md), --auto-texture lets the capture decide.")
+                       "reflectance S(λ) (SPEC §3) or, for an object with UVs whose body colour varies over the surface, a "
+                       "reflectance texture (SPEC §7, docs/textures.md); --uniform / --textured force either.")
     p.add_argument("captures", metavar="CAPTURE.exr|MANIFEST.json", nargs="*",
                    help="capture(s) before --scene: band EXRs (a 'valid' channel marks usable pixels) or capture "
                         "manifests of camera frames (SPEC §6); after --scene, names that do not end in .xml are "
@@ -58,19 +59,20 @@ def add_parser(sub):
     kind.add_argument("--textured", action="store_true",
                       help="estimate a reflectance texture S(λ; u, v) (SPEC §7; the object needs UVs)")
     kind.add_argument("--uniform", action="store_true",
-                      help="estimate one reflectance S(λ) (SPEC §3; the default)")
+                      help="estimate one reflectance S(λ) (SPEC §3) even if the body colour varies")
     kind.add_argument("--auto-texture", action="store_true",
-                      help="decide from the capture whether the object is textured (objects with UVs; the "
-                           "decision can mistake a noisy uniform object for a textured one, docs/textures.md)")
+                      help="the default, named for scripts: an object with UVs gets a texture when the uniform "
+                           "fit's residual shows its body colour varying beyond the noise (docs/textures.md)")
     p.add_argument("--texture-size", type=positive_int, nargs=2, metavar=("W", "H"), default=None,
                    help="texture size in texels (default: follows the capture's footprint on the surface)")
     p.add_argument("--materials", type=positive_int, default=None, metavar="K",
                    help="with a texture: regularise it towards K reflectances (a few pigments): each texel a "
                         "mixture of them with weights >= 0 summing to 1; writes their spectra to params.json, "
                         "weights.exr and materials.png (docs/textures.md)")
-    p.add_argument("--refine-texture", action="store_true",
+    p.add_argument("--refine-texture", action=argparse.BooleanOptionalAction, default=None,
                    help="with a texture: refine the texels on colour boundaries by differentiable rendering "
-                        "(geometry held; kept only when held-out pixels fit better; docs/textures.md)")
+                        "(geometry held; kept only when held-out pixels fit better; docs/textures.md); on by "
+                        "default, except with --materials")
     noise = p.add_argument_group("band noise weights (default: none, uniform weights)")
     noise.add_argument("--full-well", type=positive_float, default=None, metavar="E",
                        help="weight the fits by the sensor's noise: its full well in electrons at --saturation "
@@ -104,13 +106,14 @@ def run(args):
     from pathlib import Path
 
     from ..errors import InputError
-    from ..pipeline.estimate import estimate, load_inputs
+    from ..pipeline.estimate import load_inputs
     from ..pipeline.regions import read_mask
-    from ..pipeline.report import write_outputs
+    from ..pipeline.uniform_or_textured import check_options, estimate_object, write_object_outputs
     from ..sensors import NoiseModel, load_camera
     from ..sensors.frames import manifest_camera_of
 
     _split_captures_after_scenes(args)
+    kind = "textured" if args.textured else "uniform" if args.uniform else "auto"
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(f"{out}: --out must be a directory")
@@ -120,23 +123,8 @@ def run(args):
         raise InputError("--read-noise needs --full-well (electrons per band unit)")
     if args.full_well is not None and args.saturation is None:
         raise InputError("--full-well needs --saturation (the band value of the full well)")
-    if args.materials is not None:
-        if not (args.textured or args.auto_texture):
-            raise InputError("--materials applies to a textured estimate (SPEC §7): give --textured or "
-                             "--auto-texture (the default is one uniform reflectance)")
-        if args.refine_light:
-            raise InputError("--materials applies to a textured estimate; --refine-light asks for the uniform "
-                             "one (SPEC §3)")
-        if args.texture_size is not None and args.materials > args.texture_size[0] * args.texture_size[1]:
-            raise InputError(f"--materials {args.materials}: more materials than the "
-                             f"{args.texture_size[0] * args.texture_size[1]} texels of --texture-size")
-    if args.refine_texture:
-        if not (args.textured or args.auto_texture):
-            raise InputError("--refine-texture applies to a textured estimate (SPEC §7): give --textured or "
-                             "--auto-texture (the default is one uniform reflectance)")
-        if args.materials is not None:
-            raise InputError("--refine-texture and --materials cannot be combined (the materials' weights describe "
-                             "the classical texture); give one of them")
+    check_options(kind, texture_size=args.texture_size, materials=args.materials,
+                  refine_texture=args.refine_texture, refine_light=args.refine_light)
     camera = load_camera(args.camera if args.camera is not None else manifest_camera_of(args.captures))
     given = None
     if args.illuminant is not None:
@@ -153,78 +141,44 @@ def run(args):
         mask = read_mask(args.mask, (scenes[0].width, scenes[0].height))
         if any((s.width, s.height) != (scenes[0].width, scenes[0].height) for s in scenes):
             raise InputError(f"{args.mask}: one mask for captures of different sizes")
-    from ..forward.scene import has_uv
-
-    if args.textured and args.refine_light:
-        raise InputError("--refine-light applies to a uniform estimate (SPEC §3); it cannot be combined with "
-                         "--textured")
-    # --refine-light asks for the uniform estimate, whose classical stage refines the lights (pipeline/light.py)
-    if args.textured or (args.auto_texture and not args.refine_light and all(has_uv(s) for s in scenes)):
-        from ..pipeline.estimate import Progress
-        from ..pipeline.texture import estimate_texture
-        from ..pipeline.texture_report import write_texture_outputs
-
-        progress = Progress()
-        try:
-            tex = estimate_texture(captures, scenes, camera, saturation=args.saturation, mask=mask, valid=valid,
-                                   texture_size=args.texture_size, progress=progress,
-                                   capture_names=list(args.captures))
-            if args.refine_texture and (args.textured or not tex.uniform):
-                from ..pipeline.texture import apply_texture_refinement
-
-                tex = apply_texture_refinement(tex, captures, camera, progress=progress,
-                                               seed=args.seed)
-        except InputError:
-            if args.textured:
-                raise
-            tex = None            # not analysable as a texture (e.g. too few pixels): the uniform estimate decides
-        finally:
-            progress.close()
-        if tex is not None and (args.textured or not tex.uniform):
-            if args.materials is not None:
-                from ..pipeline.texture_materials import apply_materials
-
-                tex = apply_materials(tex, args.materials)       # an impossible K stops here, before any output
-            files, quality = write_texture_outputs(tex, captures, tex.scenes, camera, out)
-            p = tex.params
-            d = p.extra["diagnostics"]
-            flags = "".join(f", {k} undetermined" for k, v in p.determined.items() if not v)
-            print(f"reflectfit estimate: textured object; wrote {out}/ ({', '.join(files)}); "
-                  f"texture {d['texture_size'][0]}×{d['texture_size'][1]} ({d['texels_seen']} texels seen), "
-                  f"α={p.alpha:.4g} β={p.beta:.4g} γ={p.gamma:.4g} rad n={p.n:.4g}{flags}; re-render rel. RMSE "
-                  + ", ".join(f"{q:.3g}" for q in quality)
-                  + (f"; texture refinement {'accepted' if tex.refinement.accepted else 'not accepted'}"
-                     if tex.refinement is not None else "")
-                  + (f"; {tex.materials.count} materials, ΔE00 to the free texture median "
-                     f"{tex.materials.residual_delta_e00['median']:.2f} / 95th "
-                     f"{tex.materials.residual_delta_e00['p95']:.2f}" if tex.materials is not None else ""),
-                  file=sys.stdout)
-            for w in tex.warnings:
-                print(f"reflectfit estimate: warning: {w}", file=sys.stderr)
-            return 0
-    elif args.texture_size is not None:
-        raise InputError("--texture-size applies to a textured estimate (the object needs UV coordinates)")
-    elif args.materials is not None:
-        raise InputError("--materials applies to a textured estimate (the object needs UV coordinates)")
-    elif args.refine_texture and not args.auto_texture:
-        raise InputError("--refine-texture applies to a textured estimate (the object needs UV coordinates)")
-    uniform_warning = []
-    if args.refine_texture:
-        uniform_warning.append("--refine-texture not applied: the object is estimated as uniform (one "
-                               "reflectance); give --textured to force a texture")
-    if args.materials is not None:
-        uniform_warning.append(f"--materials {args.materials} not applied: the object is estimated as uniform "
-                               "(one reflectance); give --textured to force a texture")
-    result = estimate(captures, scenes, camera, saturation=args.saturation, mask=mask, valid=valid,
-                      refine_iterations=args.iterations, refine_spp=args.refine_spp, seed=args.seed,
-                      refine_light=args.refine_light, capture_names=list(args.captures), noise=noise,
-                      illuminant=given)
-    files, quality = write_outputs(result, out)
+    notices = []
+    result = estimate_object(captures, scenes, camera, kind=kind, texture_size=args.texture_size,
+                             materials=args.materials, refine_texture=args.refine_texture, notices=notices,
+                             saturation=args.saturation, mask=mask, valid=valid, refine_iterations=args.iterations,
+                             refine_spp=args.refine_spp, seed=args.seed, refine_light=args.refine_light,
+                             capture_names=list(args.captures), noise=noise, illuminant=given)
+    for line in notices:
+        print(f"reflectfit estimate: {line}", file=sys.stderr)
+    if result.params.textured:
+        return _write_texture(result, captures, camera, out)
+    files, quality = write_object_outputs(result, captures, camera, out)
     p = result.params
     flags = "".join(f", {k} undetermined" for k, v in p.determined.items() if not v)
     print(f"reflectfit estimate: wrote {out}/ ({', '.join(files)}); α={p.alpha:.4g} β={p.beta:.4g} "
           f"γ={p.gamma:.4g} rad n={f'{p.n:.4g}' if isinstance(p.n, float) else 'spectrum'}{flags}; re-render rel. RMSE "
           + ", ".join(f"{q:.3g}" for q in quality), file=sys.stdout)
-    for w in uniform_warning + list(result.warnings):
+    for w in result.warnings:
+        print(f"reflectfit estimate: warning: {w}", file=sys.stderr)
+    return 0
+
+
+def _write_texture(tex, captures, camera, out):
+    from ..pipeline.uniform_or_textured import write_object_outputs
+
+    files, quality = write_object_outputs(tex, captures, camera, out)
+    p = tex.params
+    d = p.extra["diagnostics"]
+    flags = "".join(f", {k} undetermined" for k, v in p.determined.items() if not v)
+    print(f"reflectfit estimate: textured object; wrote {out}/ ({', '.join(files)}); "
+          f"texture {d['texture_size'][0]}×{d['texture_size'][1]} ({d['texels_seen']} texels seen), "
+          f"α={p.alpha:.4g} β={p.beta:.4g} γ={p.gamma:.4g} rad n={p.n:.4g}{flags}; re-render rel. RMSE "
+          + ", ".join(f"{q:.3g}" for q in quality)
+          + (f"; texture refinement {'accepted' if tex.refinement.accepted else 'not accepted'}"
+             if tex.refinement is not None else "")
+          + (f"; {tex.materials.count} materials, ΔE00 to the free texture median "
+             f"{tex.materials.residual_delta_e00['median']:.2f} / 95th "
+             f"{tex.materials.residual_delta_e00['p95']:.2f}" if tex.materials is not None else ""),
+          file=sys.stdout)
+    for w in tex.warnings:
         print(f"reflectfit estimate: warning: {w}", file=sys.stderr)
     return 0

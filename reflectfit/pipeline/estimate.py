@@ -63,7 +63,7 @@ from ..forward.scene import object_initial_guess, reference_luminance, scene_ill
 from ..params import ModelParams
 from ..spectra import GRID_NM, Spectrum, luminance
 
-__all__ = ["EstimateResult", "estimate", "load_inputs", "Progress", "STAGES", "INDIRECT_ITERATIONS", "INDIRECT_SPP",
+__all__ = ["EstimateResult", "TexturedObject", "estimate", "load_inputs", "Progress", "STAGES", "INDIRECT_ITERATIONS", "INDIRECT_SPP",
            "LIGHT_NFEV", "LIGHT_CHECK_NFEV"]
 
 #: Least-squares evaluations of the light-position fit (``refine_light``) and of the consistency check.
@@ -75,6 +75,17 @@ INDIRECT_ITERATIONS = 3
 #: Samples per pixel of each of the two renders per step of the indirect-light correction (the first step's
 #: Monte Carlo noise, like its other errors, is damped by the later steps: it gets a quarter).
 INDIRECT_SPP = 256
+
+
+class TexturedObject(Exception):
+    """Raised by :func:`estimate` with ``texture_check=True`` when the uniform fit's residual shows a body colour
+    that varies over the surface (:mod:`.texture_decision`); ``evidence`` is the
+    :class:`~.texture_decision.TextureEvidence`. The caller estimates a texture instead
+    (:func:`reflectfit.pipeline.texture.estimate_texture`)."""
+
+    def __init__(self, evidence):
+        super().__init__(evidence.describe())
+        self.evidence = evidence
 
 
 class Progress:
@@ -226,7 +237,7 @@ def load_inputs(capture_paths, scene_paths, camera, *, with_valid=False):
 def estimate(captures, scenes, camera, *, saturation=None, mask=None, valid=None, progress=None, subsamples=3,
              refine_iterations=None, refine_spp=None, seed=1, capture_names=None, illuminant_exclude=None,
              indirect_iterations=None, bin_factor=None, noise=None, illuminant=None, refine_light=False,
-             check_light=True):
+             check_light=True, texture_check=False):
     """Estimate the spectral Torrance–Sparrow parameters from one or several captures.
 
     Parameters
@@ -284,10 +295,20 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, valid=None
     check_light : bool
         Without ``refine_light``: run the same fit briefly and warn when the capture's highlight is inconsistent
         with the stated light positions.
+    texture_check : bool
+        After the classical fit, test its residual for a body colour that varies over the surface
+        (:func:`.texture_decision.texture_evidence`; recorded in the diagnostics either way) and raise
+        :class:`TexturedObject` when it does, before the light check and the refinement (with ``refine_light`` a
+        warning instead: the refined lights belong to the uniform estimate).
 
     Returns
     -------
     EstimateResult
+
+    Raises
+    ------
+    TexturedObject
+        With ``texture_check``, when the evidence says the object is textured.
     """
     if progress is None:
         progress = Progress()
@@ -299,7 +320,8 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, valid=None
                          seed=seed, capture_names=capture_names, illuminant_exclude=illuminant_exclude,
                          indirect_iterations=INDIRECT_ITERATIONS if indirect_iterations is None
                          else int(indirect_iterations), bin_factor=bin_factor, noise=noise,
-                         illuminant=illuminant, refine_light=bool(refine_light), check_light=bool(check_light))
+                         illuminant=illuminant, refine_light=bool(refine_light), check_light=bool(check_light),
+                         texture_check=bool(texture_check))
     finally:
         if hasattr(progress, "close"):
             progress.close()
@@ -307,7 +329,7 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, valid=None
 
 def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, subsamples, refine_iterations,
               refine_spp, seed, capture_names, illuminant_exclude, indirect_iterations, bin_factor, noise, illuminant,
-              refine_light, check_light):
+              refine_light, check_light, texture_check):
     """The body of :func:`estimate` (``progress`` already resolved to a callable or ``None``)."""
     from ..forward.render import render_indirect
     from ..forward.scene import LoadedScene, interreflection_depth, load_scene, reload_with_params
@@ -490,6 +512,18 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
         factors = finer
         st = fit_at(factors)
 
+    evidence = None
+    if texture_check:
+        from .texture_decision import texture_evidence
+
+        evidence = texture_evidence(st["values"], st["fit"], st["geometry"], st["rows"],
+                                    [c.shape for c in st["fit_captures"]])
+        if evidence.textured and not refine_light:
+            raise TexturedObject(evidence)
+        if evidence.textured:
+            warnings.append("the body colour varies over the surface (" + evidence.describe() + "), but "
+                            "--refine-light asks for one reflectance; run without it for a reflectance texture")
+
     # light positions: refined with refine_light (then stages 2–5 again with the lights moved), else checked ---
     light_fit, light_fit_seconds = None, 0.0
     if (refine_light or check_light) and st["fit"].determined["gamma"]:
@@ -535,6 +569,8 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
             for p, info in zip(light_fit.stderr[0], loaded[0].lights)]
     fit_scenes, fit_captures, geometry, regions = st["fit_scenes"], st["fit_captures"], st["geometry"], st["regions"]
     classical.extra["diagnostics"]["bin_factor"] = [int(b) for b in factors]
+    if evidence is not None:
+        classical.extra["diagnostics"]["texture_evidence"] = evidence.to_json()
     for name, r, b, sat in zip(names, regions, factors, saturated_full):
         sat_obj = int(np.count_nonzero(sat & upsample(r.object, b)))
         if sat_obj:

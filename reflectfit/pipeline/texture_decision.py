@@ -1,0 +1,202 @@
+"""Uniform or textured: the evidence of the uniform fit's residual (``reflectfit estimate``'s default for objects
+with UV coordinates, SPEC §7 "decide by evidence").
+
+The uniform pipeline's classical fit (:mod:`.geometric`) explains every fitted pixel by one body colour x and one
+interface colour y, ``m_p ≈ A_p x + B_p y``. On a uniform object the ratio ``q_p = log(m_p / (A_p x + B_p y))``
+(per band) is noise, plus small smooth model errors; on a painted object it carries the body colour's variation,
+``log(x_p / x)``, in spatially coherent regions. The test, on the pixels the body dominates (``A_p`` at least
+:data:`MIN_BODY_SHARE` of its maximum, the fitted interface below :data:`MAX_INTERFACE_SHARE` of the body, so that
+neither the terminator nor an imperfectly fitted highlight enters):
+
+1. **noise** — each band's pixel noise σ_k of q, from the differences of horizontally and vertically adjacent
+   pixels, ``σ_k = 1.4826 · MAD / √2`` (robust to the few pairs that straddle a colour boundary; it includes
+   photon, read and a rendered capture's Monte Carlo noise, whatever their form);
+2. **local colour** — q averaged over a :data:`WINDOW_PX` × :data:`WINDOW_PX` window around each pixel (windows
+   with at least half their pixels fitted), minus the dominant colour (mode seeking: the window with the most
+   windows within the thresholds below, then medians of the windows within the thresholds of the centre; the
+   plain per-band median would lie between two colours of equal shares);
+3. **a window differs** when its deviation is significant (Σ_k (d_k / (σ_k/√n))² above the
+   :data:`SIGNIFICANCE` quantile of χ² with K degrees of freedom) *and* large enough to matter: its chromatic part
+   (the deviation minus its mean over bands, RMS over bands) above :data:`CHROMA_LOG_DIFF`, or its level (the mean
+   over bands) above :data:`LEVEL_LOG_DIFF` in magnitude;
+4. **textured** when more than :data:`MIN_SHARE` of the windows differ.
+
+The level threshold is high because a light stated off its true position leaves a smooth level error in the
+uniform fit's shading (a point light stated 10 % of its distance off: level deviation 0.22 at the 97th
+percentile, chromatic 0.010; benchmarks/RESULTS_textures.md), while a print on a paint (black on white) differs by
+a factor of several. A grey-only pattern whose greys differ by less than ×1.5 is therefore called uniform, and so is
+a pattern covering less than 3 % of the lit surface.
+
+Measured (benchmarks/bench_texture_decision.py, RESULTS_textures.md): 33 uniform captures (the accuracy table's
+cases, noisy and clipped, two lights, a vase with interreflections, area lamps, lights stated 4 % and 10 % off,
+the scaling benchmark's noisy 256×192 / 640×480 / 1392×1040 spheres): share 0 on every one; 10 painted spheres:
+share 0.38–1.00.
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = ["TextureEvidence", "texture_evidence", "WINDOW_PX", "CHROMA_LOG_DIFF", "LEVEL_LOG_DIFF", "MIN_SHARE",
+           "SIGNIFICANCE", "MIN_BODY_SHARE", "MAX_INTERFACE_SHARE"]
+
+#: Side of the averaging window (pixels of the fitted image; a binned fit's bins).
+WINDOW_PX = 5
+#: A window's chromatic deviation (RMS over bands of log x minus its band mean) that counts as another colour
+#: (≈ 5 %: about one to two CIEDE2000 units).
+CHROMA_LOG_DIFF = 0.05
+#: A window's level deviation (mean over bands of log x) that counts as another colour (×1.5).
+LEVEL_LOG_DIFF = 0.4
+#: Share of the windows that must differ for the object to count as textured.
+MIN_SHARE = 0.03
+#: Quantile of χ²(K) a window's deviation must exceed, in units of its noise.
+SIGNIFICANCE = 0.999
+#: Windows tried as the dominant colour (evenly spaced over the object).
+DOMINANT_CANDIDATES = 200
+#: Median steps of the mode seeking.
+MODE_STEPS = 5
+#: Pixels whose body weight A_p is below this share of the largest are left out (the terminator).
+MIN_BODY_SHARE = 0.25
+#: Pixels whose fitted interface signal exceeds this share of their body signal are left out (the highlight).
+MAX_INTERFACE_SHARE = 0.05
+
+
+@dataclass
+class TextureEvidence:
+    """Result of :func:`texture_evidence`.
+
+    Attributes
+    ----------
+    textured : bool
+        More than :data:`MIN_SHARE` of the windows differ from the dominant colour.
+    share : float
+        Share of the windows that differ.
+    windows : int
+        Windows tested (0: too few body pixels to tell; then ``textured`` is False).
+    chroma_p97, level_p97 : float
+        97th percentiles of the windows' chromatic and (absolute) level deviations (log units).
+    noise : list of float
+        Per band, the pixel noise σ_k of log m (pooled over captures).
+    """
+
+    textured: bool
+    share: float
+    windows: int
+    chroma_p97: float
+    level_p97: float
+    noise: list
+
+    def to_json(self):
+        return {"textured": bool(self.textured), "share_differing": float(self.share), "windows": int(self.windows),
+                "chroma_log_p97": float(self.chroma_p97), "level_log_p97": float(self.level_p97),
+                "pixel_noise_log": [float(v) for v in self.noise],
+                "rule": {"window_px": WINDOW_PX, "chroma_log_diff": CHROMA_LOG_DIFF,
+                         "level_log_diff": LEVEL_LOG_DIFF, "min_share": MIN_SHARE, "significance": SIGNIFICANCE}}
+
+    def describe(self):
+        """One line for the command's output and the report."""
+        return (f"{100 * self.share:.1f} % of the lit surface differs from its dominant body colour (by > "
+                f"{100 * CHROMA_LOG_DIFF:.0f} % in chromaticity or ×{math.exp(LEVEL_LOG_DIFF):.1f} in level, beyond "
+                f"the noise; textured above {100 * MIN_SHARE:.0f} %)")
+
+
+def _log_ratio_images(values, fit, geometry, rows, shapes):
+    """Per capture, an (H, W, K) image of log(m / model) on the body-dominated pixels (NaN elsewhere)."""
+    images = []
+    for c, (v, g, rr, shape) in enumerate(zip(values, geometry, rows, shapes)):
+        v = np.asarray(v, np.float64)
+        A, B = np.asarray(fit.body[c], np.float64), np.asarray(fit.interface[c], np.float64)
+        pred = A[:, None] * fit.x[None, :] + B[:, None] * fit.y[None, :]
+        body = A * float(np.sum(fit.x))
+        ok = (A >= MIN_BODY_SHARE * float(np.max(A, initial=0.0))) & (A > 0)
+        ok &= B * float(np.sum(fit.y)) <= MAX_INTERFACE_SHARE * body
+        ok &= np.all(v > 0, axis=1) & np.all(pred > 0, axis=1)
+        img = np.full((shape[0], shape[1], v.shape[1]), np.nan)
+        pix = g.pixels[rr][ok]
+        img[pix[:, 0], pix[:, 1]] = np.log(v[ok] / pred[ok])
+        images.append(img)
+    return images
+
+
+def _split(d):
+    """Level (mean over bands) and chromatic deviation (RMS over bands of the rest) of log-colour differences."""
+    level = d.mean(axis=-1)
+    return level, np.sqrt(np.mean((d - level[..., None]) ** 2, axis=-1))
+
+
+def _dominant(means):
+    """The dominant colour of the windows' mean log colours, by mode seeking: of up to
+    :data:`DOMINANT_CANDIDATES` evenly spaced windows, the one with the most windows within the thresholds; then
+    the per-band median of the windows within the thresholds of the current centre, :data:`MODE_STEPS` times
+    (each step moves towards the densest colour). Not the plain median: with two colours in equal shares it lies
+    between them, and each would seem only half as different."""
+
+    def near(c):
+        level, chroma = _split(means - c[None, :])
+        return (chroma <= CHROMA_LOG_DIFF) & (np.abs(level) <= LEVEL_LOG_DIFF)
+
+    idx = np.unique(np.linspace(0, len(means) - 1, min(DOMINANT_CANDIDATES, len(means))).astype(int))
+    centre = means[max(idx, key=lambda i: int(near(means[i]).sum()))]
+    for _ in range(MODE_STEPS):
+        centre = np.median(means[near(centre)], axis=0)
+    return centre
+
+
+def texture_evidence(values, fit, geometry, rows, shapes):
+    """Whether the uniform fit's residual shows a body colour that varies over the surface.
+
+    Parameters
+    ----------
+    values : list of arrays of shape (N_c, K)
+        Per capture, the band values the classical fit saw (its fitted pixels, after any interreflection
+        correction).
+    fit : reflectfit.pipeline.geometric.GeometricFit
+        The uniform classical fit (its ``x``, ``y``, ``body`` and ``interface``).
+    geometry : list of PixelGeometry
+        Per capture, the fitted image's pixel geometry (``pixels`` gives each row's (row, column)).
+    rows : list of arrays of int
+        Per capture, the rows of ``geometry`` that were fitted (the order of ``values``).
+    shapes : list of tuple
+        Per capture, the fitted image's shape (H, W, ...).
+
+    Returns
+    -------
+    TextureEvidence
+    """
+    from scipy import ndimage
+    from scipy.stats import chi2
+
+    images = _log_ratio_images(values, fit, geometry, rows, shapes)
+    K = len(fit.x)
+    diffs = []
+    for img in images:
+        for d in (img[:, 1:] - img[:, :-1], img[1:] - img[:-1]):
+            d = d.reshape(-1, K)
+            diffs.append(d[np.all(np.isfinite(d), axis=1)])
+    diffs = np.concatenate(diffs) if diffs else np.zeros((0, K))
+    pooled = np.concatenate([img[np.isfinite(img[..., 0])] for img in images])
+    if diffs.shape[0] < 10 or pooled.shape[0] < WINDOW_PX * WINDOW_PX:
+        return TextureEvidence(False, 0.0, 0, math.nan, math.nan, [math.nan] * K)
+    sigma = 1.4826 * np.median(np.abs(diffs - np.median(diffs, axis=0)), axis=0) / math.sqrt(2.0)
+    sigma = np.maximum(sigma, 1e-6)
+    kernel = np.ones((WINDOW_PX, WINDOW_PX))
+    dev, count = [], []
+    for img in images:
+        have = np.isfinite(img[..., 0])
+        n = ndimage.convolve(have.astype(float), kernel, mode="constant")
+        z = np.where(have[..., None], img, 0.0)
+        mean = np.stack([ndimage.convolve(z[..., k], kernel, mode="constant") for k in range(K)], axis=-1)
+        sel = have & (n >= 0.5 * kernel.size)
+        dev.append(mean[sel] / n[sel][:, None])
+        count.append(n[sel])
+    dev, count = np.concatenate(dev), np.concatenate(count)
+    if dev.shape[0] == 0:
+        return TextureEvidence(False, 0.0, 0, math.nan, math.nan, [float(s) for s in sigma])
+    dev = dev - _dominant(dev)[None, :]
+    level, chroma = _split(dev)
+    z2 = np.sum((dev / (sigma[None, :] / np.sqrt(count)[:, None])) ** 2, axis=1)
+    differs = (z2 > chi2.ppf(SIGNIFICANCE, K)) & ((chroma > CHROMA_LOG_DIFF) | (np.abs(level) > LEVEL_LOG_DIFF))
+    share = float(np.mean(differs))
+    return TextureEvidence(share > MIN_SHARE, share, int(dev.shape[0]), float(np.quantile(chroma, 0.97)),
+                           float(np.quantile(np.abs(level), 0.97)), [float(s) for s in sigma])

@@ -1,0 +1,144 @@
+"""One reflectance or a reflectance texture: what ``reflectfit estimate`` and ``reflectfit batch`` run.
+
+:func:`estimate_object` runs the uniform pipeline (:func:`.estimate.estimate`) and, for an object with UV
+coordinates whose body colour the uniform fit's residual shows varying over the surface
+(:mod:`.texture_decision`), the textured one instead (:func:`.texture.estimate_texture`, refined through the
+renderer by default, :mod:`.texture_refine`); ``kind`` forces either. :func:`write_object_outputs` writes the files
+of whichever it is.
+"""
+
+from ..errors import InputError
+
+__all__ = ["estimate_object", "write_object_outputs", "check_options", "KINDS"]
+
+#: ``auto``: the evidence decides (objects with UVs; others are uniform); ``uniform``: one S(λ) (SPEC §3);
+#: ``textured``: a reflectance texture (SPEC §7; the object needs UVs).
+KINDS = ("auto", "uniform", "textured")
+
+
+def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None, materials=None,
+                    refine_texture=None, progress=None, notices=None, **options):
+    """The uniform or the textured estimate of the object, as ``kind`` and the evidence say.
+
+    Parameters
+    ----------
+    captures, scenes, camera
+        As for :func:`.estimate.estimate` (scenes loaded).
+    kind : {"auto", "uniform", "textured"}
+    texture_size : (int, int), optional
+        Texture size (texels) of a textured estimate.
+    materials : int, optional
+        Regularise a texture towards this many reflectances (:mod:`.texture_materials`; no refinement then).
+    refine_texture : bool, optional
+        Refine a texture by differentiable rendering; default: yes, unless ``materials``.
+    progress : callable or bool, optional
+        As for :func:`.estimate.estimate`.
+    notices : list, optional
+        Receives one-line notices for the user (that the object was found textured, and why).
+    **options
+        Keywords of :func:`.estimate.estimate` (saturation, mask, valid, capture_names, refine_iterations,
+        refine_spp, seed, refine_light, noise, illuminant).
+
+    Returns
+    -------
+    EstimateResult or TextureEstimate
+        ``result.params.textured`` for a texture.
+    """
+    from ..forward.scene import has_uv
+    from .estimate import TexturedObject, estimate
+
+    notices = notices if notices is not None else []
+    texture_options = check_options(kind, texture_size=texture_size, materials=materials,
+                                    refine_texture=refine_texture, refine_light=options.get("refine_light"))
+    with_uv = all(has_uv(s) for s in scenes)
+    if kind != "textured" and not with_uv and texture_options:
+        raise InputError(f"{texture_options[0]} applies to a textured estimate (the object needs UV coordinates)")
+    evidence = None
+    if kind != "textured":
+        try:
+            result = estimate(captures, scenes, camera, progress=progress,
+                              texture_check=with_uv and kind == "auto", **options)
+        except TexturedObject as found:
+            evidence = found.evidence
+            notices.append(f"textured object: {evidence.describe()}; estimating a reflectance texture (--uniform "
+                           "for one reflectance)")
+        else:
+            if texture_options and with_uv:
+                result.warnings.insert(0, f"{texture_options[0]} not applied: the object is estimated as uniform "
+                                          "(one reflectance; its body colour does not vary beyond the noise); give "
+                                          "--textured to force a texture")
+            return result
+    if options.get("illuminant") is not None:
+        notices.append("--illuminant is not used by the textured estimate (E is estimated from the highlights)")
+    try:
+        tex = _texture(captures, scenes, camera, texture_size, materials, refine_texture, progress, options)
+    except InputError as e:
+        if kind == "textured":
+            raise
+        # not analysable as a texture (e.g. too few pixels): the uniform estimate, with the reason
+        result = estimate(captures, scenes, camera, progress=progress, **options)
+        result.warnings.insert(0, f"the body colour varies over the surface, but the capture cannot be analysed as "
+                                  f"a texture ({e}); one reflectance was estimated")
+        return result
+    if evidence is not None:
+        tex.params.extra.setdefault("diagnostics", {})["texture_evidence"] = evidence.to_json()
+    if materials is not None:
+        from .texture_materials import apply_materials
+
+        tex = apply_materials(tex, materials)       # an impossible K stops here, before any output
+    return tex
+
+
+def check_options(kind, *, texture_size=None, materials=None, refine_texture=None, refine_light=False):
+    """Refuse impossible combinations with a one-line :class:`InputError` (before anything is read or estimated);
+    returns the texture options given (their flags)."""
+    if kind not in KINDS:
+        raise InputError(f"kind '{kind}': choose from {', '.join(KINDS)}")
+    texture_options = [name for name, given in (("--texture-size", texture_size is not None),
+                                                ("--materials", materials is not None),
+                                                ("--refine-texture", bool(refine_texture))) if given]
+    if texture_options and (kind == "uniform" or refine_light):
+        raise InputError(f"{texture_options[0]} applies to a textured estimate (SPEC §7); "
+                         + ("--uniform asks" if kind == "uniform" else "--refine-light asks")
+                         + " for one reflectance (SPEC §3)")
+    if kind == "textured" and refine_light:
+        raise InputError("--refine-light applies to a uniform estimate (SPEC §3); it cannot be combined with "
+                         "--textured")
+    if materials is not None and refine_texture:
+        raise InputError("--refine-texture and --materials cannot be combined (the materials' weights describe the "
+                         "classical texture); give one of them")
+    if materials is not None and texture_size is not None and materials > texture_size[0] * texture_size[1]:
+        raise InputError(f"--materials {materials}: more materials than the {texture_size[0] * texture_size[1]} "
+                         "texels of --texture-size")
+    return texture_options
+
+
+def _texture(captures, scenes, camera, texture_size, materials, refine_texture, progress, options):
+    from .estimate import Progress
+    from .texture import apply_texture_refinement, estimate_texture
+
+    refine = refine_texture if refine_texture is not None else materials is None
+    own = progress is None
+    report = Progress() if own else (progress or None)
+    try:
+        tex = estimate_texture(captures, scenes, camera, saturation=options.get("saturation"),
+                               mask=options.get("mask"), valid=options.get("valid"), texture_size=texture_size,
+                               progress=report, mode="textured", capture_names=options.get("capture_names"))
+        if refine:
+            tex = apply_texture_refinement(tex, captures, camera, progress=report, seed=options.get("seed", 1))
+    finally:
+        if own:
+            report.close()
+    return tex
+
+
+def write_object_outputs(result, captures, camera, out):
+    """Write the output files of :func:`estimate_object`'s result into ``out``: (file names, re-render relative
+    RMSE per capture)."""
+    if result.params.textured:
+        from .texture_report import write_texture_outputs
+
+        return write_texture_outputs(result, captures, result.scenes, camera, out)
+    from .report import write_outputs
+
+    return write_outputs(result, out)
