@@ -454,7 +454,24 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                      lum_ref=lum_ref, illuminant_exclude=illuminant_exclude, given_illuminant=illuminant,
                      saturation=saturation, regions=regions,
                      paths=paths, timings=timings, report=report)
-        fit, ill, refl, classical = _classical(values, **stage)
+        interreflecting = [interreflection_depth(s) is not None for s in fit_scenes]
+        evidence = []
+
+        def check(values):
+            """Uniform or textured (texture_check): on the geometric fit, before the spectra are estimated."""
+            def run(fit):
+                from .texture_decision import texture_evidence
+
+                ev = texture_evidence(values, fit, geometry, rows, [c.shape for c in fit_captures])
+                evidence[:] = [ev]
+                if ev.textured and not refine_light:
+                    raise TexturedObject(ev)
+            return run if texture_check else None
+
+        # on an interreflecting scene the check waits for the values corrected for the indirect light (a
+        # concavity's interreflected light has another colour)
+        last_check = any(interreflecting) and indirect_iterations > 0
+        fit, ill, refl, classical = _classical(values, check=None if last_check else check(values), **stage)
         fitted_values = values        # what the classical fit saw (the captures minus interreflections, if any)
         variances = None
         if noise_models is not None:
@@ -468,7 +485,6 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                 v = np.ones_like(c)
                 v[g.pixels[rr, 0], g.pixels[rr, 1]] = sd ** 2
                 variances.append(v)
-        interreflecting = [interreflection_depth(s) is not None for s in fit_scenes]
         indirect_log = []
         if any(interreflecting) and indirect_iterations > 0:
             # the classical model holds direct light only: subtract the interreflected light of the current
@@ -491,7 +507,9 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                     corrected.append(v - ind_rows)
                 timings["indirect"] = timings.get("indirect", 0.0) + time.perf_counter() - t0
                 gamma_before = classical.gamma
-                fit, ill, refl, classical = _classical(corrected, start=fit, **stage)
+                last = it == int(indirect_iterations) - 1
+                fit, ill, refl, classical = _classical(corrected, start=fit,
+                                                       check=check(corrected) if last else None, **stage)
                 fitted_values = corrected
                 indirect_log.append({"iteration": it + 1, "indirect_share": share,
                                      "gamma_before": float(gamma_before), "gamma_after": float(classical.gamma)})
@@ -499,7 +517,8 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                 "iterations": int(indirect_iterations), "spp": INDIRECT_SPP, "log": indirect_log}
         return dict(fit_scenes=fit_scenes, fit_captures=fit_captures, geometry=geometry, regions=regions,
                     rows=rows, fit=fit, ill=ill, refl=refl, classical=classical, offsets=offsets,
-                    values=fitted_values, noise_models=noise_models, variances=variances)
+                    values=fitted_values, noise_models=noise_models, variances=variances,
+                    evidence=evidence[0] if evidence else None)
 
     gamma0, n0 = object_initial_guess(loaded[0])
     lum_ref = reference_luminance(loaded[0])
@@ -511,18 +530,6 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
     if finer != factors:
         factors = finer
         st = fit_at(factors)
-
-    evidence = None
-    if texture_check:
-        from .texture_decision import texture_evidence
-
-        evidence = texture_evidence(st["values"], st["fit"], st["geometry"], st["rows"],
-                                    [c.shape for c in st["fit_captures"]])
-        if evidence.textured and not refine_light:
-            raise TexturedObject(evidence)
-        if evidence.textured:
-            warnings.append("the body colour varies over the surface (" + evidence.describe() + "), but "
-                            "--refine-light asks for one reflectance; run without it for a reflectance texture")
 
     # light positions: refined with refine_light (then stages 2–5 again with the lights moved), else checked ---
     light_fit, light_fit_seconds = None, 0.0
@@ -569,8 +576,11 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
             for p, info in zip(light_fit.stderr[0], loaded[0].lights)]
     fit_scenes, fit_captures, geometry, regions = st["fit_scenes"], st["fit_captures"], st["geometry"], st["regions"]
     classical.extra["diagnostics"]["bin_factor"] = [int(b) for b in factors]
-    if evidence is not None:
-        classical.extra["diagnostics"]["texture_evidence"] = evidence.to_json()
+    if st["evidence"] is not None:
+        classical.extra["diagnostics"]["texture_evidence"] = st["evidence"].to_json()
+        if st["evidence"].textured:          # only with refine_light: otherwise TexturedObject was raised
+            warnings.append("the body colour varies over the surface (" + st["evidence"].describe() + "), but "
+                            "--refine-light asks for one reflectance; run without it for a reflectance texture")
     for name, r, b, sat in zip(names, regions, factors, saturated_full):
         sat_obj = int(np.count_nonzero(sat & upsample(r.object, b)))
         if sat_obj:
@@ -658,9 +668,10 @@ def _full_regions(r, b, saturated, excluded):
 
 
 def _classical(values, *, weights, camera, loaded, names, gamma0, n0, lum_ref, illuminant_exclude, saturation,
-               regions, paths, timings, report, start=None, noise_sd=None, given_illuminant=None):
+               regions, paths, timings, report, start=None, noise_sd=None, given_illuminant=None, check=None):
     """Stages 4 (geometric fit) and 5 (spectra) on the fitted pixels' band ``values`` (one array per capture).
 
+    ``check(fit)``, when given, runs on the geometric fit before the spectra (estimate's texture_check).
     Returns (GeometricFit, IlluminantEstimate or None, ReflectanceEstimate, ModelParams); the warnings of the
     geometric fit stay on it; timings accumulate (the stages run again for the indirect-light correction).
     """
@@ -674,6 +685,8 @@ def _classical(values, *, weights, camera, loaded, names, gamma0, n0, lum_ref, i
                         progress=lambda f, m: report("geometric", f, m))
     timings["geometric"] = timings.get("geometric", 0.0) + time.perf_counter() - t0
     report("geometric", 1.0, f"γ = {fit.gamma_rad:.4g} rad")
+    if check is not None:
+        check(fit)                        # may raise TexturedObject (estimate's texture_check)
 
     t0 = time.perf_counter()
     report("spectra", 0.0, "illuminant")

@@ -59,8 +59,9 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
 
 **Uniform or textured** (``mode="auto"``): the object is called uniform when at least :data:`UNIFORM_SHARE` of
 the fitted pixels lie in colour clusters (step 3) whose body values differ from the largest cluster's by less
-than :data:`UNIFORM_LOG_DIFF` (RMS over bands of log x); :mod:`reflectfit.commands.estimate`
-then runs the uniform pipeline (SPEC §3 form).
+than :data:`UNIFORM_LOG_DIFF` (RMS over bands of log x). This older cluster statistic is reported only; ``reflectfit
+estimate`` and ``batch`` decide before this pipeline runs, from the uniform fit's residual against the capture's own
+noise (:mod:`.texture_decision`, :mod:`.uniform_or_textured`).
 
 10. **refinement** (optional, ``refine_texture=True``) — the texels on colour boundaries refined by
     differentiable rendering with the geometry held, accepted only when held-out pixels fit better,
