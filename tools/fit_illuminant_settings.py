@@ -16,6 +16,7 @@ Usage: ``PYTHONPATH=. python tools/fit_illuminant_settings.py [--lamps N]``
 
 import argparse
 import itertools
+import math
 import os
 import sys
 
@@ -74,6 +75,9 @@ def main():
                     "prior log-weights (settings.FAMILY_LOG_PRIOR), the GP settings as shipped")
     ap.add_argument("--daylights", type=int, default=0, help="also CIE daylights of random CCT (4000–10000 K) among "
                     "the held-in lamps")
+    ap.add_argument("--guard", type=float, default=None, help="family stage: criterion the mean over lamp kinds, "
+                    "refusing a change that raises any kind's mean or 90th percentile white ΔE00 by more than this "
+                    "share (e.g. 0.05)")
     args = ap.parse_args()
     cams = []
     for path in ("scenes/cameras/default_six_band.csv", "scenes/cameras/alt_six_band.csv"):
@@ -86,7 +90,7 @@ def main():
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
 
     if args.stage == "family":
-        return family_stage(lamps, cams)
+        return family_stage(lamps, cams, guard=args.guard)
 
     seen = {}
 
@@ -145,28 +149,63 @@ def _white_errors(fits, offsets):
     return np.array(des)
 
 
-def family_stage(lamps, cams):
+def _kind(name, is_measured):
+    return "measured" if is_measured else name.split()[0]
+
+
+def family_stage(lamps, cams, guard=None):
     """Coordinate search over the families' prior log-weights (two passes over the families), criterion the mean
     white-point ΔE00 of the held-in lamps; a weight changes only if that lowers the criterion by ≥ 1 %.  The
-    candidates are fitted once with the weights at 0 (their evidence does not otherwise depend on them)."""
-    fits = _all_fits(lamps, cams)
+    candidates are fitted once with the weights at 0 (their evidence does not otherwise depend on them).
+
+    With ``guard`` (e.g. 0.05): the criterion is the mean over the lamp kinds (measured, smooth, led, daylight) of
+    each kind's mean white ΔE00 — every kind a user meets counts equally, however many lamps it has — and a
+    change is refused when it raises any kind's mean or 90th percentile by more than ``guard`` (relative) above
+    its value with all weights at 0."""
+    import pickle
+
+    cache = os.environ.get("FAMILY_FITS_CACHE")
+    if cache and os.path.exists(cache):
+        with open(cache, "rb") as fh:
+            fits = pickle.load(fh)
+    else:
+        fits = _all_fits(lamps, cams)
+        if cache:
+            with open(cache, "wb") as fh:
+                pickle.dump(fits, fh)
     families = ("led", "daylight", "planck", "library", "mixture", "smooth")
     offsets = {f: 0.0 for f in families}
+    kinds = np.array([_kind(n, m) for n, _, m in lamps])
     groups = [("measured", [m for _, _, m in lamps]), ("synthetic", [not m for _, _, m in lamps])]
+    groups += [(f"kind {k}", kinds == k) for k in sorted(set(kinds))]
     base = _white_errors(fits, offsets)
+    if guard is not None:
+        limits = {k: ((1 + guard) * base[kinds == k].mean(), (1 + guard) * np.percentile(base[kinds == k], 90))
+                  for k in set(kinds)}
+
+        def score(d):
+            if any(d[kinds == k].mean() > lim[0] or np.percentile(d[kinds == k], 90) > lim[1]
+                   for k, lim in limits.items()):
+                return math.inf
+            return float(np.mean([d[kinds == k].mean() for k in limits]))
+    else:
+        def score(d):
+            return float(d.mean())
+    print(f"\ncriterion: {'mean over kinds, guard ' + str(guard) if guard is not None else 'mean'}; "
+          f"at 0: {score(base):.3f}")
     print("\n| pass | family | log-weight | mean white ΔE00 (criterion) | median | 90th |")
     print("|---|---|---:|---:|---:|---:|")
     print(f"| — | all | 0 | {base.mean():.3f} | {np.median(base):.3f} | {np.percentile(base, 90):.3f} |", flush=True)
     for p in (1, 2):
         for fam in families:
             current = _white_errors(fits, offsets)
-            best = (offsets[fam], current.mean(), current)
+            best = (offsets[fam], score(current), current)
             for v in (-4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0):
                 d = _white_errors(fits, dict(offsets, **{fam: v}))
-                if d.mean() < best[1] - 1e-9:
-                    best = (v, d.mean(), d)
-            if best[1] > 0.99 * current.mean():         # a tie: keep the current weight
-                best = (offsets[fam], current.mean(), current)
+                if score(d) < best[1] - 1e-9:
+                    best = (v, score(d), d)
+            if best[1] > 0.99 * score(current):         # a tie: keep the current weight
+                best = (offsets[fam], score(current), current)
             offsets[fam] = best[0]
             print(f"| {p} | {fam} | {best[0]:g} | {best[1]:.3f} | {np.median(best[2]):.3f} "
                   f"| {np.percentile(best[2], 90):.3f} |", flush=True)
