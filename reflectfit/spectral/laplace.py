@@ -9,7 +9,9 @@ their standard deviations.  Then ``−ln p(s, u) = ½ ‖r(u)‖² + const`` and
     ln p(s) ≈ −½ ‖r(u*)‖² − ½ ln det H  (+ terms common to all candidates: −Σ ln σ_k − K/2 ln 2π and the
                                            flat priors' normalisation).
 
-For a Gaussian linear model this is exact.  The posterior is approximated by N(u*, H⁻¹).
+For a Gaussian linear model this is exact.  The posterior is approximated by N(u*, H⁻¹). A MAP on a bound of
+a parameter's range (a daylight fitted to a 2856 K lamp stops at 4000 K) has its evidence corrected for the
+truncation (:func:`_bound_correction`): the plain formula would credit the family with mass outside its range.
 
 Defines :class:`LaplaceFit` and :func:`laplace_fit`.
 
@@ -19,6 +21,7 @@ MacKay, D. J. C. (2003). Information Theory, Inference, and Learning Algorithms,
 Occam factors). Rasmussen, C. E. & Williams, C. K. I. (2006). Gaussian Processes for Machine Learning, §3.4, §5.4.
 """
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,4 +97,34 @@ def laplace_fit(resid_jac, u0_list, n_data, *, lower=None, upper=None):
         H = H + 1e-9 * np.eye(H.shape[0])
         sign, logdet = np.linalg.slogdet(H)
     cov = np.linalg.inv(H)
-    return LaplaceFit(best.x, 0.5 * (cov + cov.T), float(-0.5 * r @ r - 0.5 * logdet), r[:n_data] ** 2)
+    log_z = float(-0.5 * r @ r - 0.5 * logdet)
+    if lower is not None:
+        log_z += _bound_correction(best.x, r, J, cov, np.asarray(lower, float), np.asarray(upper, float))
+    return LaplaceFit(best.x, 0.5 * (cov + cov.T), log_z, r[:n_data] ** 2)
+
+
+def _bound_correction(u, r, J, cov, lower, upper, tol=1e-6):
+    """Correction of the Laplace log evidence for coordinates whose MAP lies on a bound.
+
+    Along such a coordinate (the others at their conditional optimum) the negative log posterior is
+    ``f_b + g t + ½ h t²`` with ``g`` the gradient at the bound, pointing out of the feasible side, and
+    ``h = 1 / cov_jj`` the profile curvature; the Gaussian of the plain Laplace formula counts the infeasible
+    side's mass and ignores that the posterior still rises towards the bound. Integrating over the feasible side
+    only gives ``ln Z = ln Z_Laplace + a²/2 + ln Φ(−a)`` with ``a = |g| / √h`` (−ln 2 when the gradient vanishes;
+    about −ln(a √(2π)) when the family's best member lies well beyond its range). Summed over the bounded
+    coordinates (independently, an approximation).
+    """
+    from scipy.special import log_ndtr
+
+    grad = J.T @ r
+    out = 0.0
+    span = np.maximum(np.abs(upper - lower), 1.0)
+    for j in np.flatnonzero(np.isfinite(lower) | np.isfinite(upper)):
+        at_lower = np.isfinite(lower[j]) and u[j] - lower[j] <= tol * span[j]
+        at_upper = np.isfinite(upper[j]) and upper[j] - u[j] <= tol * span[j]
+        if not (at_lower or at_upper):
+            continue
+        outward = -grad[j] if at_upper else grad[j]          # > 0: the posterior rises beyond the bound
+        a = max(float(outward), 0.0) * math.sqrt(max(float(cov[j, j]), 0.0))
+        out += 0.5 * a * a + float(log_ndtr(-a))
+    return out

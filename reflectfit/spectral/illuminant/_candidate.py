@@ -144,9 +144,12 @@ def fit_candidate(c, A, s, sigma):
         if p:
             h = 1e-6 * np.maximum(1.0, np.abs(x))
             for j in range(p):
+                # a backward difference at the upper end of the range: the shapes are held beyond their range
+                # (e.g. daylight's table), so a forward step there would read a zero derivative
+                step = -h[j] if x[j] + h[j] > c.upper[j] else h[j]
                 xp = x.copy()
-                xp[j] += h[j]
-                J[:K, 1 + j] = (A @ (corr * c.shape(xp)) - m) / h[j] / sigma
+                xp[j] += step
+                J[:K, 1 + j] = (A @ (corr * c.shape(xp)) - m) / step / sigma
             J[K:K + p, 1:1 + p] = np.eye(p)
         if q:
             J[:K, 1 + p:] = (A @ (E[:, None] * Phi)) / sigma[:, None]
