@@ -1,0 +1,421 @@
+"""Sub-texel reconstruction of sharp colour boundaries in a reflectance texture (``estimate --sharp-edges``).
+
+Defines :class:`EdgeResult`, :func:`reconstruct_edges`, :func:`edge_coverage` and the constants of the method.
+
+The classical texels (:mod:`.texture`) pool each pixel's body values into the texels under its footprint, so a
+sharp colour boundary is held blurred over about two pixel footprints, and a render from another view shows the
+blur. But a pixel that straddles a sharp boundary between two pure colours C₁ and C₂ measures, through its known
+footprint, the share of it that lies on C₂'s side: a sub-pixel measurement of where the boundary runs. Fitting a
+straight boundary to the pixels around each boundary texel recovers its position and direction to a small
+fraction of a pixel, because a handful of parameters are fitted to tens of pixels (a deconvolution to a finer grid,
+by contrast, has more unknowns than data and amplifies the noise; benchmarks/RESULTS_textures.md).
+
+Model
+-----
+Texel coordinates (X, Y) = (u W − ½, v H − ½) of the W × H classical texture (texel centres at integers). Around a
+boundary texel b the texture is modelled, on the texels of a fine raster (:data:`EDGE_FACTOR` texels per classical
+texel along u and v), as
+
+    S_t = S₁ + c_t (S₂ − S₁),     c_t = mean over texel t of φ(n·(q − q_b) − d),   φ(s) = clip(½ + s/w, 0, 1),
+
+n = (cos θ, sin θ), i.e. a straight boundary at signed distance d from the texel's centre with a linear ramp of
+width w (in classical texels; w also absorbs what blur the true edge has). Each pixel p sees, under the renderer's
+box filter and the ``spectral_bitmap`` texture's bilinear filter, the footprint-weighted mean of the raster's
+values: x̂_p = C₁ + (F_p · c)(C₂ − C₁) with F_p the pixel's bilinear footprint weights on the fine texels (its
+footprint in UV from the 3 × 3 sub-samples, as :class:`.texture._Footprints`, sampled by :data:`FOOTPRINT_POINTS`²
+points) and C_i = α ∫ E S_i c_k dλ the colours' body band values. So the fitted raster is what the renderer will
+integrate, not a continuous model that the raster then blurs.
+
+Steps
+-----
+1. **boundary texels** — :func:`.texture_refine.boundary_texels` of the classical texture (4-neighbours differing by
+   more than 3 noise standard deviations, dilated by :data:`BOUNDARY_DILATE`), seen at least :data:`SEEN_MIN`.
+2. **the two colours** — every seen non-boundary texel is labelled with its nearest colour cluster of the
+   classical estimate; for boundary texel b the two labels with the most such texels within
+   :data:`COLOUR_RADIUS` texels give (S₁, C₁) and (S₂, C₂): the medians of those texels' spectra and denoised band
+   values (a region's colour, not the blurred boundary's). Fewer than :data:`MIN_COLOUR_TEXELS` texels of a second
+   colour: not a boundary between two regions; b keeps its classical value.
+3. **fit** — (θ, d, w) minimise the noise-weighted residual Σ_p Σ_k (x_pk − x̂_pk)²/σ²_pk over the fitted pixels
+   whose footprint centre lies within :data:`NEIGHBOURHOOD_TEXELS` texels of b (x_p = (m_p − B_p y)/A_p the pixels'
+   body values, σ² = (a m + b)/A² the classical noise model): θ from the direction of the classical texels'
+   mixing gradient, d by a grid, then Levenberg–Marquardt on (θ, d, log w) with w in [:data:`MIN_WIDTH`,
+   :data:`MAX_WIDTH`]. Only the component of the residual along C₂ − C₁ depends on the parameters, so the fit works
+   on the pixels' mixing fractions a_p = ⟨x_p − C₁, C₂ − C₁⟩_σ / ‖C₂ − C₁‖²_σ.
+4. **evidence, per boundary texel** — the edge replaces b's classical value only when its residual over the same
+   pixels is lower than that of the classical texels (χ²_edge < :data:`ACCEPT_RATIO` · χ²_classical, both through
+   the same footprint weights) and w < :data:`MAX_WIDTH`: a smooth blend is explained better by the classical
+   texels (which follow it) than by a ramp of at most :data:`MAX_WIDTH` texels, so it stays as it was.
+5. **texture** — accepted boundary texels get S₁ + c_t (S₂ − S₁) on their own fine texels (from their own fit);
+   every other fine texel is the classical texture sampled bilinearly at its centre (for EDGE_FACTOR = 1: the
+   classical texel itself). ``seen`` is the classical texel's.
+
+Limits: two colours per boundary texel (near a junction of three or more regions the straight two-colour edge fits
+worse than the classical texels and is not used); the boundary is straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
+the u seam is not wrapped in the neighbourhoods (texels next to it keep their classical values).
+"""
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import InputError
+
+__all__ = ["EdgeResult", "reconstruct_edges", "edge_coverage", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS",
+           "COLOUR_RADIUS", "MIN_COLOUR_TEXELS", "MIN_WIDTH", "MAX_WIDTH", "ACCEPT_RATIO", "FOOTPRINT_POINTS",
+           "BOUNDARY_DILATE", "SEEN_MIN"]
+
+#: Fine texels per classical texel along u and along v of the output raster.
+EDGE_FACTOR = 1
+#: Pixels whose footprint centre lies within this many classical texels (Chebyshev) of a boundary texel are
+#: fitted by its edge.
+NEIGHBOURHOOD_TEXELS = 3
+#: The two colours of a boundary texel are taken from non-boundary texels within this many texels (Chebyshev).
+COLOUR_RADIUS = 5
+#: Least number of non-boundary texels of the second colour within :data:`COLOUR_RADIUS`.
+MIN_COLOUR_TEXELS = 4
+#: Bounds of the ramp width w (classical texels).
+MIN_WIDTH = 0.1
+MAX_WIDTH = 2.0
+#: The edge is used when its χ² is below this share of the classical texels' χ² over the same pixels.
+ACCEPT_RATIO = 1.0
+#: Points per side of the grid that samples a pixel's footprint.
+FOOTPRINT_POINTS = 8
+#: Dilation (texels) of the boundary pairs (:func:`.texture_refine.boundary_texels`).
+BOUNDARY_DILATE = 1
+#: Texels seen less than this are not reconstructed.
+SEEN_MIN = 0.5
+#: Sub-points per side per classical texel at which a texel's coverage is averaged.
+_SUBPOINTS = 4
+#: Boundary texels fitted at once (memory: chunk × pixels × box texels floats).
+_CHUNK = 128
+
+
+@dataclass
+class EdgeResult:
+    """Result of :func:`reconstruct_edges`.
+
+    Attributes
+    ----------
+    texture : ReflectanceTexture
+        The texture with the accepted edges (EDGE_FACTOR times the classical size along u and v).
+    boundary_texels : int
+        Boundary texels considered.
+    fitted_texels : int
+        Of those, the ones with two colours around them (fitted).
+    accepted_texels : int
+        Of those, the ones whose edge explains their pixels better than the classical texels.
+    chi2 : dict
+        Σ χ² over the fitted neighbourhoods, ``{"classical": .., "edge": ..}`` (accepted texels only).
+    width_median : float
+        Median fitted ramp width of the accepted texels (classical texels).
+    accepted : array of shape (H, W), bool
+        The accepted boundary texels (classical grid).
+    seconds : float
+    """
+
+    texture: object
+    boundary_texels: int = 0
+    fitted_texels: int = 0
+    accepted_texels: int = 0
+    chi2: dict = field(default_factory=dict)
+    width_median: float = math.nan
+    accepted: np.ndarray = None
+    factor: int = 1
+    seconds: float = 0.0
+
+    def summary(self):
+        """A dict for params.json's diagnostics and the report."""
+        return {"factor": int(self.factor), "boundary_texels": int(self.boundary_texels),
+                "fitted_texels": int(self.fitted_texels), "accepted_texels": int(self.accepted_texels),
+                "chi2": {k: float(v) for k, v in self.chi2.items()},
+                "width_median_texels": None if not np.isfinite(self.width_median) else float(self.width_median),
+                "seconds": round(float(self.seconds), 2)}
+
+
+def edge_coverage(q, theta, d, w):
+    """Mean of φ(n·q − d) over sub-points: q (T, S, 2) texel coordinates relative to the edge's texel, θ, d, w
+    arrays (B,) → coverage (B, T) in 0..1 (φ(s) = clip(½ + s/w, 0, 1), n = (cos θ, sin θ))."""
+    n0, n1 = np.cos(theta), np.sin(theta)
+    s = (q[None, :, :, 0] * n0[:, None, None] + q[None, :, :, 1] * n1[:, None, None] - d[:, None, None])
+    return np.clip(0.5 + s / w[:, None, None], 0.0, 1.0).mean(axis=2)
+
+
+def _footprint_grid(geometry, rows, size, n):
+    """Each pixel's footprint sampled by n × n points: texel coordinates X, Y (N, n²) of the W × H grid ``size``
+    (texel centres at integers) and the pixel centres (N, 2)."""
+    from .texture import _pixel_uv_jacobian
+
+    W, H = size
+    s = int(round(math.sqrt(geometry.num_subsamples)))
+    centre = geometry.uv[rows][:, (s * s) // 2, :]
+    ddx, ddy = _pixel_uv_jacobian(geometry, rows)
+    o = (np.arange(n) + 0.5) / n - 0.5
+    ox, oy = [a.ravel() for a in np.meshgrid(o, o)]
+    u = centre[:, 0:1] + ddx[:, 0:1] * ox[None, :] + ddy[:, 0:1] * oy[None, :]
+    v = centre[:, 1:2] + ddx[:, 1:2] * ox[None, :] + ddy[:, 1:2] * oy[None, :]
+    return u * W - 0.5, v * H - 0.5, np.stack([centre[:, 0] * W - 0.5, centre[:, 1] * H - 0.5], axis=1)
+
+
+def _local_operator(Xf, Yf, origin, side):
+    """Bilinear weights of points (P, Q) in fine texel coordinates on a side × side box of fine texels whose
+    corner texel is ``origin`` (2,): dense (P, side²), each row the mean over the pixel's Q points (weights that
+    fall outside the box are dropped)."""
+    P, Q = Xf.shape
+    x = Xf - origin[0]
+    y = Yf - origin[1]
+    x0, y0 = np.floor(x), np.floor(y)
+    tx, ty = x - x0, y - y0
+    x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
+    out = np.zeros(P * side * side)
+    prow = np.repeat(np.arange(P), Q).reshape(P, Q) * side * side
+    for dx, wx in ((0, 1.0 - tx), (1, tx)):
+        for dy, wy in ((0, 1.0 - ty), (1, ty)):
+            xi, yi = x0 + dx, y0 + dy
+            ok = (xi >= 0) & (xi < side) & (yi >= 0) & (yi < side)
+            idx = prow + yi * side + xi
+            out += np.bincount(idx[ok], (wx * wy)[ok] / Q, minlength=out.size)
+    return out.reshape(P, side * side)
+
+
+def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None):
+    """Sharp colour boundaries of a classical textured estimate reconstructed below the texel size (module
+    docstring).
+
+    Parameters
+    ----------
+    estimate : TextureEstimate
+        The classical estimate (:func:`.texture.estimate_texture`); its α, β, γ, n, E and colours are held.
+    captures : list of arrays of shape (H, W, K)
+        The captures it was estimated from (band values in the camera's band order).
+    camera : reflectfit.sensors.Camera
+    factor : int, optional
+        Fine texels per classical texel along u and v (default :data:`EDGE_FACTOR`, 1 … 4).
+    progress : callable, optional
+        ``progress(fraction, message)``.
+
+    Returns
+    -------
+    EdgeResult
+    """
+    from scipy.spatial import cKDTree
+
+    from ..textures import ReflectanceTexture
+    from .geometric import ModelWeights
+    from .texture_refine import boundary_texels
+
+    t_start = time.perf_counter()
+    f = EDGE_FACTOR if factor is None else factor
+    if not isinstance(f, (int, np.integer)) or isinstance(f, bool) or not 1 <= int(f) <= 4:
+        raise InputError(f"the edge factor must be an integer from 1 to 4, got {factor!r}")
+    f = int(f)
+    if getattr(estimate.params, "textured", False) is False or estimate.texel_var is None:
+        raise InputError("the edge reconstruction needs a textured estimate (a reflectance texture)")
+    if len(captures) != len(estimate.geometry):
+        raise InputError(f"{len(captures)} capture(s) for an estimate of {len(estimate.geometry)} capture(s)")
+    tex0 = estimate.params.reflectance
+    H, W = tex0.height, tex0.width
+    K = estimate.texel_x.shape[-1]
+    seen = np.asarray(tex0.seen, float)
+    seen_mask = seen > 0
+    tx = np.asarray(estimate.texel_x, float)
+    tv = np.asarray(estimate.texel_var, float)
+    boundary = boundary_texels(tx, tv, seen_mask, dilate=BOUNDARY_DILATE) & (seen >= SEEN_MIN)
+
+    # labels of the non-boundary texels: nearest colour cluster in log band values
+    centres = np.log(np.maximum(np.asarray(estimate.colours, float), 1e-300))
+    valid = seen_mask & np.all(np.isfinite(tx), axis=-1) & np.all(tx > 0, axis=-1)
+    logt = np.log(np.where(valid[..., None], tx, 1.0))
+    lab = np.argmin(np.sum((logt[:, :, None, :] - centres[None, None]) ** 2, axis=-1), axis=-1)
+    interior = valid & ~boundary
+    lab = np.where(interior, lab, -1)
+
+    # pixels: body values, variances, footprints in fine texel coordinates -------------------------------------
+    a_n, b_n = estimate.noise
+    fine = (W * f, H * f)
+    xs, vs, Xs, Ys, cen = [], [], [], [], []
+    for c, (g, rows) in enumerate(zip(estimate.geometry, estimate.rows)):
+        A = ModelWeights(g, rows).body()
+        good = A > 0.02 * float(np.max(A))
+        m = np.asarray(captures[c], float)[g.pixels[rows, 0], g.pixels[rows, 1]]
+        x = np.asarray(estimate.pixel_x[c], float)
+        var = (a_n * np.maximum(m, 0.0) + b_n) / np.maximum(A, 1e-300)[:, None] ** 2
+        good &= np.all(np.isfinite(x), axis=1)
+        Xf, Yf, ctr = _footprint_grid(g, rows[good], fine, FOOTPRINT_POINTS)
+        xs.append(x[good]), vs.append(np.maximum(var[good], 1e-300)), Xs.append(Xf), Ys.append(Yf)
+        cen.append((ctr + 0.5) / f - 0.5)                   # classical texel coordinates
+    x_pix, v_pix = np.concatenate(xs), np.concatenate(vs)
+    X_pix, Y_pix, centre = np.concatenate(Xs), np.concatenate(Ys), np.concatenate(cen)
+    tree = cKDTree(centre)
+
+    values0 = np.asarray(tex0.values, np.float64)
+    out_values = _upsample(values0, f)
+    tx_fine = _upsample(np.where(valid[..., None], tx, 0.0), f)
+    accepted = np.zeros((H, W), bool)
+    widths, chi_cl_sum, chi_e_sum = [], 0.0, 0.0
+
+    R = NEIGHBOURHOOD_TEXELS
+    margin = 2
+    side = f * (2 * (R + margin) + 1)
+    # sub-points of the box's fine texels, in classical texel coordinates relative to the centre texel
+    sp = max(2, _SUBPOINTS // f)
+    o = (np.arange(sp) + 0.5) / sp - 0.5                                           # within a fine texel
+    fi = np.arange(side)
+    fx, fy = np.meshgrid(fi, fi)                                                  # [row = y, col = x]
+    ox, oy = np.meshgrid(o, o)
+    qx = (fx.ravel()[:, None] + ox.ravel()[None, :] + 0.5) / f - 0.5 - (R + margin)
+    qy = (fy.ravel()[:, None] + oy.ravel()[None, :] + 0.5) / f - 0.5 - (R + margin)
+    q_sub = np.stack([qx, qy], axis=-1)                                            # (side², sp², 2)
+    q_cen = np.stack([(fx.ravel() + 0.5) / f - 0.5 - (R + margin), (fy.ravel() + 0.5) / f - 0.5 - (R + margin)],
+                     axis=-1)                                                      # (side², 2)
+    own = (np.abs(q_cen[:, 0]) < 0.5) & (np.abs(q_cen[:, 1]) < 0.5)                # b's own fine texels
+
+    cand = np.argwhere(boundary)
+    fitted = 0
+    for start in range(0, len(cand), _CHUNK):
+        chunk = cand[start:start + _CHUNK]
+        jobs = []
+        for by, bx in chunk:
+            y0, y1 = max(by - COLOUR_RADIUS, 0), min(by + COLOUR_RADIUS + 1, H)
+            x0, x1 = max(bx - COLOUR_RADIUS, 0), min(bx + COLOUR_RADIUS + 1, W)
+            win = lab[y0:y1, x0:x1]
+            counts = np.bincount(win[win >= 0].ravel(), minlength=len(centres))
+            order = np.argsort(counts)[::-1]
+            if len(order) < 2 or counts[order[1]] < MIN_COLOUR_TEXELS:
+                continue
+            l1, l2 = order[0], order[1]
+            sel1, sel2 = win == l1, win == l2
+            C1 = np.median(tx[y0:y1, x0:x1][sel1], axis=0)
+            C2 = np.median(tx[y0:y1, x0:x1][sel2], axis=0)
+            S1 = np.median(values0[y0:y1, x0:x1][sel1], axis=0)
+            S2 = np.median(values0[y0:y1, x0:x1][sel2], axis=0)
+            pix = tree.query_ball_point([bx, by], r=R + 0.5, p=np.inf)
+            if len(pix) < 6:
+                continue
+            pix = np.asarray(pix)
+            origin = np.array([f * (bx - R - margin), f * (by - R - margin)], float)
+            if origin[0] < 0 or origin[1] < 0 or origin[0] + side > fine[0] or origin[1] + side > fine[1]:
+                continue                                       # at the texture's border (the u seam): not fitted
+            Fb = _local_operator(X_pix[pix], Y_pix[pix], origin, side)
+            box_x = tx_fine[int(origin[1]):int(origin[1]) + side, int(origin[0]):int(origin[0]) + side].reshape(-1, K)
+            jobs.append((by, bx, pix, Fb, C1, C2, S1, S2, box_x))
+        if not jobs:
+            continue
+        fitted += len(jobs)
+        res = _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen)
+        for (by, bx, pix, Fb, C1, C2, S1, S2, box_x), (theta, d, w, chi_e, chi_c) in zip(jobs, res):
+            if not (chi_e < ACCEPT_RATIO * chi_c and w < MAX_WIDTH * 0.999):
+                continue
+            accepted[by, bx] = True
+            widths.append(w)
+            chi_cl_sum += chi_c
+            chi_e_sum += chi_e
+            cov = edge_coverage(q_sub[own], np.array([theta]), np.array([d]), np.array([w]))[0]
+            block = S1[None, :] + cov[:, None] * (S2 - S1)[None, :]
+            out_values[f * by:f * by + f, f * bx:f * bx + f] = block.reshape(f, f, -1)
+        if progress:
+            progress(min(1.0, (start + len(chunk)) / max(len(cand), 1)), f"edges {start + len(chunk)}/{len(cand)}")
+
+    seen_out = np.repeat(np.repeat(seen, f, axis=0), f, axis=1)
+    texture = ReflectanceTexture(tex0.wavelengths_nm, np.clip(out_values, 0.0, 1.0).astype(np.float32), seen_out,
+                                 name="reflectance texture with reconstructed edges")
+    return EdgeResult(texture=texture, boundary_texels=int(boundary.sum()), fitted_texels=int(fitted),
+                      accepted_texels=int(accepted.sum()), chi2={"classical": chi_cl_sum, "edge": chi_e_sum},
+                      width_median=float(np.median(widths)) if widths else math.nan, accepted=accepted, factor=f,
+                      seconds=time.perf_counter() - t_start)
+
+
+def _upsample(values, f):
+    """(H, W, C) → (fH, fW, C): the values sampled bilinearly at the fine texels' centres (edges clamped)."""
+    if f == 1:
+        return values.copy()
+    H, W = values.shape[:2]
+    y = (np.arange(H * f) + 0.5) / f - 0.5
+    x = (np.arange(W * f) + 0.5) / f - 0.5
+    y0 = np.clip(np.floor(y).astype(int), 0, H - 1)
+    x0 = np.clip(np.floor(x).astype(int), 0, W - 1)
+    y1, x1 = np.minimum(y0 + 1, H - 1), np.minimum(x0 + 1, W - 1)
+    ty = np.clip(y - y0, 0, 1)[:, None, None]
+    tx = np.clip(x - x0, 0, 1)[None, :, None]
+    top = values[y0][:, x0] * (1 - tx) + values[y0][:, x1] * tx
+    bot = values[y1][:, x0] * (1 - tx) + values[y1][:, x1] * tx
+    return top * (1 - ty) + bot * ty
+
+
+def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
+    """(θ, d, w, χ²_edge, χ²_classical) per job, fitted together (padded to the largest neighbourhood)."""
+    nb = len(jobs)
+    P = max(len(j[2]) for j in jobs)
+    T = q_sub.shape[0]
+    Fm = np.zeros((nb, P, T))
+    a = np.zeros((nb, P))
+    h = np.zeros((nb, P))
+    chi_orth = np.zeros(nb)
+    chi_c = np.zeros(nb)
+    a_cl = np.zeros((nb, T))
+    for i, (_, _, pix, Fb, C1, C2, _, _, box_x) in enumerate(jobs):
+        n = len(pix)
+        x, v = x_pix[pix], v_pix[pix]
+        D = C2 - C1
+        hp = np.sum(D ** 2 / v, axis=1)
+        ap = np.sum(D * (x - C1) / v, axis=1) / np.maximum(hp, 1e-300)
+        orth = x - C1 - ap[:, None] * D
+        chi_orth[i] = float(np.sum(orth ** 2 / v))
+        pred_c = Fb @ box_x
+        # the classical texels through the same footprint weights (a pixel's weights outside the box are
+        # dropped for both models; rows are renormalised)
+        rs = np.maximum(Fb.sum(axis=1, keepdims=True), 1e-12)
+        chi_c[i] = float(np.sum((x - pred_c / rs) ** 2 / v))
+        Fm[i, :n] = Fb / rs
+        a[i, :n], h[i, :n] = ap, hp
+        # the classical texels' mixing fraction (for the initial direction)
+        dd = float(D @ D)
+        a_cl[i] = (box_x - C1) @ D / max(dd, 1e-300)
+
+    def loss(theta, d, w):
+        c = edge_coverage(q_sub, theta, d, w)
+        pred = np.einsum("bpt,bt->bp", Fm, c)
+        return np.sum(h * (a - pred) ** 2, axis=1), pred
+
+    # initial direction: from the classical fraction's first moment over the box, towards C₂
+    am = np.clip(a_cl, 0, 1)
+    dm = am - am.mean(axis=1, keepdims=True)
+    gx = dm @ q_cen[:, 0]
+    gy = dm @ q_cen[:, 1]
+    theta = np.arctan2(gy, gx)
+    w = np.full(nb, 0.5)
+    best_l, best_d = np.full(nb, np.inf), np.zeros(nb)
+    best_t = theta.copy()
+    for dt in (-0.35, 0.0, 0.35):
+        for d0 in np.linspace(-2.0, 2.0, 17):
+            l, _ = loss(theta + dt, np.full(nb, d0), w)
+            better = l < best_l
+            best_l[better], best_d[better], best_t[better] = l[better], d0, theta[better] + dt
+    p = np.stack([best_t, best_d, np.log(w)], axis=1)
+    lo = np.array([-np.inf, -3.0, math.log(MIN_WIDTH)])
+    hi = np.array([np.inf, 3.0, math.log(MAX_WIDTH)])
+    lam = np.full(nb, 1e-2)
+    cur, _ = loss(p[:, 0], p[:, 1], np.exp(p[:, 2]))
+    eps = np.array([1e-3, 1e-3, 1e-3])
+    for _ in range(12):
+        _, pred0 = loss(p[:, 0], p[:, 1], np.exp(p[:, 2]))
+        J = np.zeros((nb, P, 3))
+        for k in range(3):
+            q = p.copy()
+            q[:, k] += eps[k]
+            _, pk = loss(q[:, 0], q[:, 1], np.exp(q[:, 2]))
+            J[:, :, k] = (pk - pred0) / eps[k]
+        r = a - pred0
+        JtJ = np.einsum("bpi,bp,bpj->bij", J, h, J)
+        Jtr = np.einsum("bpi,bp,bp->bi", J, h, r)
+        step = np.linalg.solve(JtJ + lam[:, None, None] * (np.einsum("bii->bi", JtJ)[:, :, None] * np.eye(3)
+                                                            + 1e-9 * np.eye(3)), Jtr[:, :, None])[:, :, 0]
+        new = np.clip(p + step, lo, hi)
+        l_new, _ = loss(new[:, 0], new[:, 1], np.exp(new[:, 2]))
+        ok = l_new < cur
+        p[ok], cur[ok] = new[ok], l_new[ok]
+        lam = np.where(ok, lam * 0.3, lam * 10.0)
+    chi_e = cur + chi_orth
+    return [(float(p[i, 0]), float(p[i, 1]), float(math.exp(p[i, 2])), float(chi_e[i]), float(chi_c[i]))
+            for i in range(nb)]
