@@ -11,7 +11,11 @@ seed and spp, so common Monte Carlo noise cancels), the estimate's wall-clock ti
 "dev" cases are the patterns and colours the method's settings were chosen on (tests/test_pipeline_texture.py and
 the development runs); "held-out" cases use patterns/colours that were not looked at while choosing them.
 
-    python benchmarks/bench_textures.py [--quick] [--materials] [--refine] [--cases a,b]
+    python benchmarks/bench_textures.py [--quick] [--classical] [--materials] [--refine] [--cases a,b]
+
+The default rows are ``estimate_texture``'s default: the classical texels with their sharp boundaries
+reconstructed (reflectfit.pipeline.texture_edges; "edges"). With ``--classical`` the classical texture (the one
+the edges were reconstructed on, ``estimate --no-sharp-edges``) is printed above it, from the same estimate.
 
 With ``--refine`` each case's classical estimate is also refined by differentiable rendering (``estimate
 --refine-texture``, reflectfit.pipeline.texture_refine) and the same columns are printed for the refined texture
@@ -92,7 +96,18 @@ def _refined(est, cap, cam):
     return apply_texture_refinement(e, [cap], cam)
 
 
-def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False, refine=False):
+def _classical(est):
+    """A copy of the estimate with the texture its edges were reconstructed on (the classical texture)."""
+    import copy
+
+    e = copy.copy(est)
+    e.params = copy.copy(est.params)
+    e.params.reflectance = est.edges.base_texture
+    e.diagnostics = dict(est.diagnostics, texture_size=[est.edges.base_texture.width, est.edges.base_texture.height])
+    return e
+
+
+def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False, refine=False, classical=False):
     """The metrics of one case for the free texture, and (``materials``) for the texture regularised towards the
     true number of colours (the same estimate, then ``apply_materials``): a list of one or two dicts."""
     from reflectfit import painted
@@ -110,7 +125,9 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
     t0 = time.perf_counter()
     est = estimate_texture([cap], [scene], cam, saturation=info["saturation"])
     seconds = time.perf_counter() - t0
-    variants = [("free", est, seconds)]
+    variants = [("edges", est, seconds)]
+    if classical:
+        variants.insert(0, ("classical", _classical(est), seconds - est.timings.get("edges", 0.0)))
     if materials:
         t0 = time.perf_counter()
         k = len(set(colours))
@@ -166,6 +183,10 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="only the first two cases")
+    ap.add_argument("--classical", action="store_true",
+                    help="also print the classical texture's row (the same estimate without its reconstructed "
+                         "edges, estimate --no-sharp-edges) above the default one; its time column excludes the "
+                         "edges")
     ap.add_argument("--materials", action="store_true",
                     help="also regularise each estimate towards K = the case's number of colours (--materials K) "
                          "and print its row under the free texture's; its time column is apply_materials alone")
@@ -182,16 +203,15 @@ def main(argv=None):
     extra = " ΔE00 to free (median / p95) |" if args.materials else ""
     if args.refine:
         extra += " refined texels | held-out χ²/value classical → refined | peak RSS MiB |"
-    kinds = args.materials or args.refine
+    kinds = args.materials or args.refine or args.classical
     print("| case | set | texture |" + (" texture kind |" if kinds else "") + " γ err % | E angle ° | texels "
           "| ΔE00 median | ΔE00 p95 | new view+light % | new view+light, seen surface % | new illuminant % | "
           "uniform? | estimate s |" + extra)
-    print("|---" * (13 + 2 * args.materials + (1 + 3 * args.refine if args.refine and not args.materials else
-                                                 3 * args.refine)) + "|")
+    print("|---" * (13 + bool(kinds) + args.materials + 3 * args.refine) + "|")
     with tempfile.TemporaryDirectory() as d:
         for name, pattern, colours, softness, which in cases:
             for r in run_case(name, pattern, colours, softness, Path(d), materials=args.materials,
-                              refine=args.refine):
+                              refine=args.refine, classical=args.classical):
                 kind = f" {r['variant']} |" if kinds else ""
                 res = ""
                 if args.materials:

@@ -4,7 +4,7 @@
     reflectfit estimate CAPTURE.exr [CAPTURE2.exr ...] --scene SCENE.xml [SCENE2.xml ...]
                         [--camera CAMERA.csv] --out DIR [--saturation V] [--mask MASK.png|.exr]
                         [--full-well E [--read-noise E] | --noise-weights] [--illuminant SPD.csv|NAME]
-                        [--textured [--texture-size W H] [--materials K | --refine-texture] | --auto-texture | --uniform]
+                        [--textured [--texture-size W H] [--materials K | --refine-texture] [--no-sharp-edges] | --auto-texture | --uniform]
 
 Writes DIR/params.json, DIR/fitted.exr, DIR/residual.exr/.png, DIR/spectra.png, DIR/convergence.png,
 DIR/regions.png and DIR/report.md (see :mod:`reflectfit.pipeline.report`); progress is shown on a terminal.
@@ -71,6 +71,10 @@ def add_parser(sub):
     p.add_argument("--refine-texture", action="store_true",
                    help="with a texture: refine the texels on colour boundaries by differentiable rendering "
                         "(geometry held; kept only when held-out pixels fit better; docs/textures.md)")
+    p.add_argument("--no-sharp-edges", action="store_true",
+                   help="with a texture: keep the classical texels on colour boundaries (by default sharp "
+                        "boundaries are reconstructed below the texel size where the pixels support it; "
+                        "docs/textures.md)")
     noise = p.add_argument_group("band noise weights (default: none, uniform weights)")
     noise.add_argument("--full-well", type=positive_float, default=None, metavar="E",
                        help="weight the fits by the sensor's noise: its full well in electrons at --saturation "
@@ -168,7 +172,8 @@ def run(args):
         try:
             tex = estimate_texture(captures, scenes, camera, saturation=args.saturation, mask=mask, valid=valid,
                                    texture_size=args.texture_size, progress=progress,
-                                   capture_names=list(args.captures))
+                                   capture_names=list(args.captures),
+                                   sharp_edges=not args.no_sharp_edges and args.materials is None)
             if args.refine_texture and (args.textured or not tex.uniform):
                 from ..pipeline.texture import apply_texture_refinement
 
@@ -195,6 +200,8 @@ def run(args):
                   + ", ".join(f"{q:.3g}" for q in quality)
                   + (f"; texture refinement {'accepted' if tex.refinement.accepted else 'not accepted'}"
                      if tex.refinement is not None else "")
+                  + (f"; {tex.edges.accepted_texels} boundary texels with a sharp edge"
+                     if tex.edges is not None else "")
                   + (f"; {tex.materials.count} materials, ΔE00 to the free texture median "
                      f"{tex.materials.residual_delta_e00['median']:.2f} / 95th "
                      f"{tex.materials.residual_delta_e00['p95']:.2f}" if tex.materials is not None else ""),

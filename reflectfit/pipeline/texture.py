@@ -187,6 +187,9 @@ class TextureEstimate:
     materials: object = None
     #: The :class:`~.texture_refine.TextureRefineResult` when the refinement was asked for.
     refinement: object = None
+    #: The :class:`~.texture_edges.EdgeResult` when the sharp boundaries were reconstructed (``params.reflectance``
+    #: is then its texture, ``edges.base_texture`` the texture before).
+    edges: object = None
 
 
 # -- texture size ------------------------------------------------------------------------------------------------
@@ -627,7 +630,7 @@ def _texel_spectra(xt, E, camera, noise_rel):
 
 # -- the estimator ---------------------------------------------------------------------------------------------
 def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture=False, refine_options=None,
-                     **kwargs):
+                     sharp_edges=None, edge_options=None, **kwargs):
     """Estimate α, β, γ, n, E(λ) and a reflectance texture S(λ; u, v) from capture(s) of a textured object.
 
     Parameters
@@ -663,6 +666,12 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
         with ``materials``); the result's ``diagnostics["texture_refinement"]`` says whether it was accepted.
     refine_options : dict, optional
         Keywords for :func:`.texture_refine.refine_texture` (iterations, spp, seed, ...).
+    sharp_edges : bool, optional
+        Reconstruct sharp colour boundaries below the texel size (:func:`.texture_edges.apply_edge_reconstruction`,
+        after the refinement); default: yes unless ``materials`` is given (the materials' weights describe the
+        classical texels), with which it cannot be combined.
+    edge_options : dict, optional
+        Keywords for :func:`.texture_edges.reconstruct_edges` (``factor``).
 
     Returns
     -------
@@ -670,8 +679,13 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
     """
     from .texture_materials import apply_materials, check_count
 
+    if sharp_edges is None:
+        sharp_edges = materials is None
     if materials is not None:
         check_count(materials)
+        if sharp_edges:
+            raise InputError("the edge reconstruction and --materials cannot be combined (the materials' weights "
+                             "describe the classical texels); give one of them")
         if refine_texture:
             raise InputError("the texture refinement and --materials cannot be combined (the materials' weights "
                              "describe the classical texture); give one of them")
@@ -680,14 +694,29 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
     if refine_texture:
         result = apply_texture_refinement(result, captures, camera, progress=kwargs.get("progress"),
                                           **(refine_options or {}))
+    if sharp_edges:
+        from .texture_edges import apply_edge_reconstruction
+
+        result = apply_edge_reconstruction(result, captures, camera, progress=kwargs.get("progress"),
+                                           **(edge_options or {}))
     return result if materials is None else apply_materials(result, materials)
 
 
 def apply_texture_refinement(result, captures, camera, *, progress=None, **options):
     """``result`` with its texture refined by differentiable rendering when the refinement is accepted
     (:func:`.texture_refine.refine_texture`); the refinement's summary goes to
-    ``diagnostics["texture_refinement"]`` and its time to ``timings["refine"]`` either way."""
+    ``diagnostics["texture_refinement"]`` and its time to ``timings["refine"]`` either way. When ``result`` has
+    reconstructed edges (``result.edges``) the texture they were made on is refined and the edges are made again
+    on the result."""
     from .texture_refine import refine_texture
+
+    if result.edges is not None:
+        from .texture_edges import apply_edge_reconstruction
+
+        edges, result.edges = result.edges, None
+        result.params.reflectance = edges.base_texture
+        result = apply_texture_refinement(result, captures, camera, progress=progress, **options)
+        return apply_edge_reconstruction(result, captures, camera, progress=progress, factor=edges.factor)
 
     def report(fraction, message):
         if progress:

@@ -62,12 +62,12 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["EdgeResult", "reconstruct_edges", "edge_coverage", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS",
+__all__ = ["EdgeResult", "reconstruct_edges", "apply_edge_reconstruction", "edge_coverage", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS",
            "COLOUR_RADIUS", "MIN_COLOUR_TEXELS", "MIN_WIDTH", "MAX_WIDTH", "ACCEPT_RATIO", "FOOTPRINT_POINTS",
            "BOUNDARY_DILATE", "SEEN_MIN"]
 
 #: Fine texels per classical texel along u and along v of the output raster.
-EDGE_FACTOR = 1
+EDGE_FACTOR = 2
 #: Pixels whose footprint centre lies within this many classical texels (Chebyshev) of a boundary texel are
 #: fitted by its edge.
 NEIGHBOURHOOD_TEXELS = 3
@@ -86,6 +86,8 @@ FOOTPRINT_POINTS = 8
 BOUNDARY_DILATE = 1
 #: Texels seen less than this are not reconstructed.
 SEEN_MIN = 0.5
+#: Levenberg–Marquardt iterations of the edge fit.
+LM_ITERATIONS = 10
 #: Sub-points per side per classical texel at which a texel's coverage is averaged.
 _SUBPOINTS = 4
 #: Boundary texels fitted at once (memory: chunk × pixels × box texels floats).
@@ -99,7 +101,8 @@ class EdgeResult:
     Attributes
     ----------
     texture : ReflectanceTexture
-        The texture with the accepted edges (EDGE_FACTOR times the classical size along u and v).
+        The texture with the accepted edges (``factor`` times the classical size along u and v); the input texture
+        itself when no edge was accepted.
     boundary_texels : int
         Boundary texels considered.
     fitted_texels : int
@@ -124,6 +127,8 @@ class EdgeResult:
     accepted: np.ndarray = None
     factor: int = 1
     seconds: float = 0.0
+    #: The texture the edges were reconstructed on (the classical or the refined one, at the classical size).
+    base_texture: object = None
 
     def summary(self):
         """A dict for params.json's diagnostics and the report."""
@@ -217,6 +222,9 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
     tex0 = estimate.params.reflectance
     H, W = tex0.height, tex0.width
     K = estimate.texel_x.shape[-1]
+    if estimate.texel_x.shape[:2] != (H, W):
+        raise InputError(f"the texture ({W}×{H}) is not the classical estimate's ({estimate.texel_x.shape[1]}×"
+                         f"{estimate.texel_x.shape[0]} texels): reconstruct the edges of the classical texture")
     seen = np.asarray(tex0.seen, float)
     seen_mask = seen > 0
     tx = np.asarray(estimate.texel_x, float)
@@ -251,12 +259,12 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
 
     values0 = np.asarray(tex0.values, np.float64)
     out_values = _upsample(values0, f)
-    tx_fine = _upsample(np.where(valid[..., None], tx, 0.0), f)
+    tx_fine = _upsample(np.where(valid[..., None], tx, 0.0), f).astype(np.float64)
     accepted = np.zeros((H, W), bool)
     widths, chi_cl_sum, chi_e_sum = [], 0.0, 0.0
 
     R = NEIGHBOURHOOD_TEXELS
-    margin = 2
+    margin = 1
     side = f * (2 * (R + margin) + 1)
     # sub-points of the box's fine texels, in classical texel coordinates relative to the centre texel
     sp = max(2, _SUBPOINTS // f)
@@ -317,30 +325,65 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
         if progress:
             progress(min(1.0, (start + len(chunk)) / max(len(cand), 1)), f"edges {start + len(chunk)}/{len(cand)}")
 
-    seen_out = np.repeat(np.repeat(seen, f, axis=0), f, axis=1)
-    texture = ReflectanceTexture(tex0.wavelengths_nm, np.clip(out_values, 0.0, 1.0).astype(np.float32), seen_out,
-                                 name="reflectance texture with reconstructed edges")
-    return EdgeResult(texture=texture, boundary_texels=int(boundary.sum()), fitted_texels=int(fitted),
+    if accepted.any():
+        seen_out = np.repeat(np.repeat(seen, f, axis=0), f, axis=1)
+        texture = ReflectanceTexture(tex0.wavelengths_nm, np.clip(out_values, 0.0, 1.0), seen_out,
+                                     name="reflectance texture with reconstructed edges")
+    else:
+        texture = tex0                                 # nothing sharp: the texture as it was, at its own size
+    return EdgeResult(base_texture=tex0, texture=texture, boundary_texels=int(boundary.sum()), fitted_texels=int(fitted),
                       accepted_texels=int(accepted.sum()), chi2={"classical": chi_cl_sum, "edge": chi_e_sum},
                       width_median=float(np.median(widths)) if widths else math.nan, accepted=accepted, factor=f,
                       seconds=time.perf_counter() - t_start)
 
 
+def apply_edge_reconstruction(result, captures, camera, *, progress=None, **options):
+    """``result`` with the sharp boundaries of its texture reconstructed (:func:`reconstruct_edges`).
+
+    When ``result`` already has reconstructed edges (``result.edges``), they are made again from the texture they
+    were made on (``result.edges.base_texture``). ``params.reflectance`` becomes the new texture (unchanged when
+    no edge is accepted), ``result.edges`` the :class:`EdgeResult`; ``diagnostics["edge_reconstruction"]`` holds
+    its summary, ``diagnostics["texture_size"]`` and ``["texels_seen"]`` describe the texture written, and
+    ``timings["edges"]`` the time.
+    """
+    def report(fraction, message):
+        if progress:
+            progress("edges", fraction, message)
+
+    if result.edges is not None:
+        result.params.reflectance = result.edges.base_texture
+    captures = [np.asarray(c, np.float64) for c in captures]
+    edges = reconstruct_edges(result, captures, camera, progress=report, **options)
+    result.params.reflectance = edges.texture
+    result.edges = edges
+    t = edges.texture
+    result.diagnostics["edge_reconstruction"] = edges.summary()
+    result.diagnostics["texture_size"] = [t.width, t.height]
+    result.diagnostics["texels_seen"] = int(np.count_nonzero(np.asarray(t.seen) > 0))
+    result.timings["edges"] = edges.seconds
+    result.timings["total"] = result.timings.get("total", 0.0) + edges.seconds
+    return result
+
+
 def _upsample(values, f):
-    """(H, W, C) → (fH, fW, C): the values sampled bilinearly at the fine texels' centres (edges clamped)."""
+    """(H, W, C) → (fH, fW, C) float32: the values sampled bilinearly at the fine texels' centres (edges clamped),
+    separably (rows, then columns)."""
+    values = np.asarray(values, np.float32)
     if f == 1:
         return values.copy()
-    H, W = values.shape[:2]
-    y = (np.arange(H * f) + 0.5) / f - 0.5
-    x = (np.arange(W * f) + 0.5) / f - 0.5
-    y0 = np.clip(np.floor(y).astype(int), 0, H - 1)
-    x0 = np.clip(np.floor(x).astype(int), 0, W - 1)
-    y1, x1 = np.minimum(y0 + 1, H - 1), np.minimum(x0 + 1, W - 1)
-    ty = np.clip(y - y0, 0, 1)[:, None, None]
-    tx = np.clip(x - x0, 0, 1)[None, :, None]
-    top = values[y0][:, x0] * (1 - tx) + values[y0][:, x1] * tx
-    bot = values[y1][:, x0] * (1 - tx) + values[y1][:, x1] * tx
-    return top * (1 - ty) + bot * ty
+
+    def along(a, axis):
+        n = a.shape[axis]
+        t = (np.arange(n * f) + 0.5) / f - 0.5
+        i0 = np.clip(np.floor(t).astype(int), 0, n - 1)
+        i1 = np.minimum(i0 + 1, n - 1)
+        w = np.clip(t - i0, 0.0, 1.0).astype(np.float32)
+        shape = [1] * a.ndim
+        shape[axis] = -1
+        w = w.reshape(shape)
+        return np.take(a, i0, axis=axis) * (1 - w) + np.take(a, i1, axis=axis) * w
+
+    return along(along(values, 0), 1)
 
 
 def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
@@ -375,7 +418,7 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
 
     def loss(theta, d, w):
         c = edge_coverage(q_sub, theta, d, w)
-        pred = np.einsum("bpt,bt->bp", Fm, c)
+        pred = np.matmul(Fm, c[:, :, None])[:, :, 0]
         return np.sum(h * (a - pred) ** 2, axis=1), pred
 
     # initial direction: from the classical fraction's first moment over the box, towards C₂
@@ -388,7 +431,7 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
     best_l, best_d = np.full(nb, np.inf), np.zeros(nb)
     best_t = theta.copy()
     for dt in (-0.35, 0.0, 0.35):
-        for d0 in np.linspace(-2.0, 2.0, 17):
+        for d0 in np.linspace(-2.0, 2.0, 9):
             l, _ = loss(theta + dt, np.full(nb, d0), w)
             better = l < best_l
             best_l[better], best_d[better], best_t[better] = l[better], d0, theta[better] + dt
@@ -396,10 +439,9 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
     lo = np.array([-np.inf, -3.0, math.log(MIN_WIDTH)])
     hi = np.array([np.inf, 3.0, math.log(MAX_WIDTH)])
     lam = np.full(nb, 1e-2)
-    cur, _ = loss(p[:, 0], p[:, 1], np.exp(p[:, 2]))
+    cur, pred0 = loss(p[:, 0], p[:, 1], np.exp(p[:, 2]))
     eps = np.array([1e-3, 1e-3, 1e-3])
-    for _ in range(12):
-        _, pred0 = loss(p[:, 0], p[:, 1], np.exp(p[:, 2]))
+    for _ in range(LM_ITERATIONS):
         J = np.zeros((nb, P, 3))
         for k in range(3):
             q = p.copy()
@@ -412,9 +454,9 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
         step = np.linalg.solve(JtJ + lam[:, None, None] * (np.einsum("bii->bi", JtJ)[:, :, None] * np.eye(3)
                                                             + 1e-9 * np.eye(3)), Jtr[:, :, None])[:, :, 0]
         new = np.clip(p + step, lo, hi)
-        l_new, _ = loss(new[:, 0], new[:, 1], np.exp(new[:, 2]))
+        l_new, pred_new = loss(new[:, 0], new[:, 1], np.exp(new[:, 2]))
         ok = l_new < cur
-        p[ok], cur[ok] = new[ok], l_new[ok]
+        p[ok], cur[ok], pred0[ok] = new[ok], l_new[ok], pred_new[ok]
         lam = np.where(ok, lam * 0.3, lam * 10.0)
     chi_e = cur + chi_orth
     return [(float(p[i, 0]), float(p[i, 1]), float(math.exp(p[i, 2])), float(chi_e[i]), float(chi_c[i]))

@@ -415,7 +415,8 @@ def apply_materials(estimate, count):
     count = check_count(count)
     if estimate.materials is not None:
         raise ValueError("apply_materials: the estimate is already regularised (start from the free estimate)")
-    free = estimate.params.reflectance
+    # the materials describe the classical texels: an estimate with reconstructed edges gives up its edges
+    free = estimate.edges.base_texture if estimate.edges is not None else estimate.params.reflectance
     Ht, Wt, K = estimate.texel_x.shape
     flat_x = estimate.texel_x.reshape(-1, K)
     flat_v = estimate.texel_var.reshape(-1, K)
@@ -462,5 +463,8 @@ def apply_materials(estimate, count):
                                  "alpha)")
     diagnostics["materials"] = {"count": count, "iterations": fac.iterations, "converged": fac.converged,
                                 "residual_delta_e00": residual}
+    if diagnostics.pop("edge_reconstruction", None) is not None:
+        diagnostics["texture_size"] = [Wt, Ht]
+        diagnostics["texels_seen"] = int(np.count_nonzero(free.seen > 0))
     params.extra = dict(params.extra, diagnostics=diagnostics)
-    return dataclasses.replace(estimate, params=params, materials=mats, diagnostics=diagnostics)
+    return dataclasses.replace(estimate, params=params, materials=mats, diagnostics=diagnostics, edges=None)

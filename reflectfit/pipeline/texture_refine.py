@@ -496,6 +496,9 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
     t_start = time.perf_counter()
     params = estimate.params
     tex0 = params.reflectance
+    if estimate.texel_x is not None and estimate.texel_x.shape[:2] != (tex0.height, tex0.width):
+        raise InputError(f"the texture ({tex0.width}×{tex0.height}) is not the classical estimate's: refine the "
+                         "classical texture (apply_texture_refinement does, before the edges are made again)")
     seen_mask = np.asarray(tex0.seen) > 0
     if not seen_mask.any():
         raise InputError("no texel of the texture is seen: nothing to refine")

@@ -208,6 +208,14 @@ def _report_md(result, quality, de_stats, files):
                                                                          result.timings.items()), ""]
     if getattr(result, "materials", None) is not None:
         lines += _materials_md(result.materials)
+    e = d.get("edge_reconstruction")
+    if e is not None:
+        lines += ["## Sharp boundaries", "",
+                  f"{e['accepted_texels']} of {e['boundary_texels']} boundary texels of the classical texture hold a "
+                  f"reconstructed sharp edge (fitted: {e['fitted_texels']}; median ramp width "
+                  + ("—" if e["width_median_texels"] is None else f"{e['width_median_texels']:.2f}")
+                  + f" classical texels); texture {e['factor']}× finer along u and v where any edge is accepted "
+                  "(docs/textures.md).", ""]
     if result.warnings:
         lines += ["Warnings:", ""] + [f"- {w}" for w in result.warnings] + [""]
     lines += ["Files: " + ", ".join(files), ""]
