@@ -19,7 +19,7 @@ def two_sharp(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("refine")
     pattern, colours, softness = CASES["two-sharp"]
     cap, scene, truth, info = _capture(tmp, pattern, colours, softness)
-    est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"])
+    est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"], sharp_edges=False)
     return cap, est, tmp
 
 

@@ -669,7 +669,8 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
     sharp_edges : bool, optional
         Reconstruct sharp colour boundaries below the texel size (:func:`.texture_edges.apply_edge_reconstruction`,
         after the refinement); default: yes unless ``materials`` is given (the materials' weights describe the
-        classical texels), with which it cannot be combined.
+        classical texels), with which it cannot be combined. With ``texture_size`` the edges are made on that
+        raster (factor 1), otherwise on one :data:`.texture_edges.EDGE_FACTOR` times finer.
     edge_options : dict, optional
         Keywords for :func:`.texture_edges.reconstruct_edges` (``factor``).
 
@@ -697,8 +698,10 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
     if sharp_edges:
         from .texture_edges import apply_edge_reconstruction
 
-        result = apply_edge_reconstruction(result, captures, camera, progress=kwargs.get("progress"),
-                                           **(edge_options or {}))
+        options = dict(edge_options or {})
+        if kwargs.get("texture_size") is not None:
+            options.setdefault("factor", 1)            # a texture size asked for is the size written
+        result = apply_edge_reconstruction(result, captures, camera, progress=kwargs.get("progress"), **options)
     return result if materials is None else apply_materials(result, materials)
 
 

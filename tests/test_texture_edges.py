@@ -1,0 +1,124 @@
+"""Sub-texel reconstruction of sharp colour boundaries (reflectfit.pipeline.texture_edges).
+
+The helpers are checked against independent references (the exact area fraction of a half-plane, scipy's linear
+interpolation); the method on the 96×72 painted spheres of tests/test_pipeline_texture.py (full well 8000 e⁻, read
+noise 3 e⁻): a sharp two-colour boundary is reconstructed closer to the truth than the classical texels hold it,
+a smooth four-colour blend is left as it was.
+"""
+
+import numpy as np
+import pytest
+
+from test_pipeline_texture import CASES, _capture
+
+
+def test_edge_coverage_is_the_area_fraction_of_the_ramp():
+    """A texel's coverage is the mean of the ramp φ(s) = clip(½ + s/w, 0, 1) over the texel: for a boundary along
+    v (θ = 0) at d, a texel centred at x has the exact mean ∫_{x−½}^{x+½} φ(t − d) dt (integrated here on a grid
+    of 20 001 points). With 64 × 64 sub-points the midpoint rule is within 1/128 for a step (w → 0) and far closer
+    for a ramp: tolerance 0.008."""
+    from reflectfit.pipeline.texture_edges import edge_coverage
+
+    n = 64
+    o = (np.arange(n) + 0.5) / n - 0.5
+    ox, oy = [a.ravel() for a in np.meshgrid(o, o)]
+    centres = np.array([-1.0, -0.5, 0.0, 0.3, 1.0, 2.0])
+    q = np.stack([centres[:, None] + ox[None, :], np.zeros_like(centres)[:, None] + oy[None, :]], axis=-1)
+    for d, w in ((0.0, 0.01), (0.37, 0.01), (-0.2, 0.8), (0.5, 1.7)):
+        c = edge_coverage(q, np.array([0.0]), np.array([d]), np.array([w]))[0]
+        t = np.linspace(-0.5, 0.5, 20001)
+        exact = np.array([np.clip(0.5 + (x + t - d) / w, 0, 1).mean() for x in centres])
+        assert np.allclose(c, exact, atol=0.008), (d, w, c, exact)
+    # a rotated boundary: θ = π flips the sides
+    c0 = edge_coverage(q, np.array([0.0]), np.array([0.3]), np.array([0.5]))[0]
+    c1 = edge_coverage(q, np.array([np.pi]), np.array([-0.3]), np.array([0.5]))[0]
+    assert np.allclose(c0 + c1, 1.0, atol=1e-9)
+
+
+def test_local_operator_is_bilinear_interpolation():
+    """Each row of the local operator, applied to texel values on the box, is the mean over the pixel's points of
+    the bilinear interpolation with texel centres at integers (the ``spectral_bitmap`` filter): equal to
+    ``scipy.ndimage.map_coordinates(order=1)`` to rounding, and its rows sum to 1 when every point is inside."""
+    from scipy.ndimage import map_coordinates
+
+    from reflectfit.pipeline.texture_edges import _local_operator
+
+    rng = np.random.default_rng(4)
+    side = 9
+    vals = rng.random((side, side))
+    origin = np.array([10.0, 20.0])
+    X = origin[0] + 1.0 + rng.random((5, 16)) * (side - 3)
+    Y = origin[1] + 1.0 + rng.random((5, 16)) * (side - 3)
+    F = _local_operator(X, Y, origin, side)
+    ref = map_coordinates(vals, [Y - origin[1], X - origin[0]], order=1).mean(axis=1)
+    assert np.allclose(F @ vals.ravel(), ref, atol=1e-12)
+    assert np.allclose(F.sum(axis=1), 1.0, atol=1e-12)
+
+
+def test_bad_factor_is_an_input_error():
+    from reflectfit.errors import InputError
+    from reflectfit.pipeline.texture_edges import reconstruct_edges
+
+    for bad in (0, 5, 1.5, "2", True):
+        with pytest.raises(InputError, match="edge factor"):
+            reconstruct_edges(None, [], None, factor=bad)
+
+
+def _truth_on(texture, pattern, colours, *, n=4):
+    """The true reflectance (the 512×256 painted texture through the bilinear filter) averaged over each texel of
+    ``texture``'s raster, on its wavelengths."""
+    from scipy.ndimage import map_coordinates
+
+    from reflectfit import painted
+
+    _, w512 = painted.painted_texture(pattern, colours, size=(512, 256))
+    spectra = painted.colourchecker_spectra(colours, texture.wavelengths_nm)
+    Wt, Ht = texture.width, texture.height
+    o = (np.arange(n) + 0.5) / n
+    u = ((np.arange(Wt)[:, None] + o[None, :]).ravel()) / Wt
+    v = ((np.arange(Ht)[:, None] + o[None, :]).ravel()) / Ht
+    U, V = np.meshgrid(u, v)
+    X, Y = U * 512 - 0.5, V * 256 - 0.5
+    w = np.stack([map_coordinates(w512[..., r], [Y, X], order=1, mode="wrap") for r in range(len(colours))], -1)
+    w = w.reshape(Ht, n, Wt, n, -1).mean(axis=(1, 3))
+    return w @ spectra, w
+
+
+@pytest.mark.slow
+def test_sharp_boundary_is_reconstructed_and_a_smooth_one_kept(tmp_path):
+    """Two colours with a sharp boundary: edges are accepted on boundary texels, and on the fine texels across
+    the boundary (true mixture 5–95 %) the reconstructed reflectance is closer to the truth than the classical
+    texture sampled there — mean |S − S_true| at most 0.6 of the classical one's (measured 0.37 on this
+    capture; the classical texels hold the boundary blurred over about two pixels), after one global scale
+    (α is shared with the truth only up to a factor). Four colours blended smoothly (the blend is ~5 texels
+    wide): no edge is accepted and the texture is returned unchanged."""
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.pipeline.texture_edges import _upsample, reconstruct_edges
+    from reflectfit.sensors import default_camera
+
+    cam = default_camera()
+    pattern, colours, softness = CASES["two-sharp"]
+    cap, scene, truth, info = _capture(tmp_path, pattern, colours, softness)
+    est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], sharp_edges=False)
+    r = reconstruct_edges(est, [cap], cam, factor=2)
+    assert r.accepted_texels > 0.5 * r.boundary_texels, r.summary()
+    t = r.texture
+    assert (t.width, t.height) == (2 * est.params.reflectance.width, 2 * est.params.reflectance.height)
+    true_S, w = _truth_on(t, pattern, colours)
+    cls = _upsample(est.params.reflectance.values, 2)
+    acc = np.repeat(np.repeat(r.accepted, 2, axis=0), 2, axis=1)
+    mix = acc & (w.max(axis=-1) < 0.95) & (t.seen > 0.9)
+    assert mix.sum() > 50, mix.sum()
+    seen = t.seen > 0.9
+    err = []
+    for vals in (t.values, cls):
+        k = float(np.sum(vals[seen] * true_S[seen]) / np.sum(vals[seen] ** 2))
+        err.append(float(np.mean(np.abs(k * vals[mix] - true_S[mix]))))
+    assert err[0] <= 0.6 * err[1], err
+
+    pattern, colours, softness = CASES["four-smooth"]
+    cap, scene, truth, info = _capture(tmp_path, pattern, colours, softness)
+    est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], sharp_edges=False)
+    r = reconstruct_edges(est, [cap], cam, factor=2)
+    assert r.accepted_texels == 0, r.summary()
+    assert r.texture is est.params.reflectance
