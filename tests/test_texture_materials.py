@@ -124,7 +124,7 @@ def two_colour(tmp_path_factory):
 
     tmp = tmp_path_factory.mktemp("two_colour")
     cap, scene, truth, info = _capture(tmp, "two", ["red", "blue sky"])
-    est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"])
+    est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"], sharp_edges=False)
     return {"tmp": tmp, "cap": cap, "scene": scene, "truth": truth, "info": info, "free": est}
 
 
