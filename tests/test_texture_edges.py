@@ -64,6 +64,15 @@ def test_bad_factor_is_an_input_error():
             reconstruct_edges(None, [], None, factor=bad)
 
 
+def test_edges_with_materials_is_an_input_error():
+    """The materials' weights describe the classical texels: asking for both stops before any estimation."""
+    from reflectfit.errors import InputError
+    from reflectfit.pipeline.texture import estimate_texture
+
+    with pytest.raises(InputError, match="cannot be combined"):
+        estimate_texture([], [], None, materials=2, sharp_edges=True)
+
+
 def _truth_on(texture, pattern, colours, *, n=4):
     """The true reflectance (the 512×256 painted texture through the bilinear filter) averaged over each texel of
     ``texture``'s raster, on its wavelengths."""
@@ -115,6 +124,18 @@ def test_sharp_boundary_is_reconstructed_and_a_smooth_one_kept(tmp_path):
         k = float(np.sum(vals[seen] * true_S[seen]) / np.sum(vals[seen] ** 2))
         err.append(float(np.mean(np.abs(k * vals[mix] - true_S[mix]))))
     assert err[0] <= 0.6 * err[1], err
+    # apply_edge_reconstruction puts the edges on the estimate; --materials then gives them up (the classical
+    # texels are what the materials describe)
+    from reflectfit.pipeline.texture_edges import apply_edge_reconstruction
+    from reflectfit.pipeline.texture_materials import apply_materials
+
+    classical = est.params.reflectance
+    e = apply_edge_reconstruction(est, [cap], cam)
+    assert e.edges is not None and e.params.reflectance.width == 2 * classical.width
+    assert e.diagnostics["texture_size"] == [2 * classical.width, 2 * classical.height]
+    m = apply_materials(e, 2)
+    assert m.edges is None and m.params.reflectance.values.shape == classical.values.shape
+    assert m.diagnostics["texture_size"] == [classical.width, classical.height]
 
     pattern, colours, softness = CASES["four-smooth"]
     cap, scene, truth, info = _capture(tmp_path, pattern, colours, softness)
