@@ -64,6 +64,17 @@ def test_bad_factor_is_an_input_error():
             reconstruct_edges(None, [], None, factor=bad)
 
 
+def test_default_factor_keeps_the_raster_within_the_size_limit():
+    """Factor 2 for the benchmark's 423×275 texture (846×550 ≤ 1024); 1 once doubling would pass 1024 texels a
+    side (a 640×480 capture's texture), so the finer raster never exceeds the classical size limit."""
+    from reflectfit.pipeline.texture import MAX_TEXTURE_SIZE
+    from reflectfit.pipeline.texture_edges import EDGE_FACTOR, default_factor
+
+    assert EDGE_FACTOR == 2 and MAX_TEXTURE_SIZE == 1024
+    assert default_factor(423, 275) == 2 and default_factor(512, 100) == 2
+    assert default_factor(513, 100) == 1 and default_factor(1024, 1024) == 1 and default_factor(4, 4) == 2
+
+
 def test_edges_with_materials_is_an_input_error():
     """The materials' weights describe the classical texels: asking for both stops before any estimation."""
     from reflectfit.errors import InputError

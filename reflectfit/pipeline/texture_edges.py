@@ -14,7 +14,8 @@ Model
 -----
 Texel coordinates (X, Y) = (u W − ½, v H − ½) of the W × H classical texture (texel centres at integers). Around a
 boundary texel b the texture is modelled, on the texels of a fine raster (:data:`EDGE_FACTOR` texels per classical
-texel along u and v), as
+texel along u and v, fewer when that would pass :data:`.texture.MAX_TEXTURE_SIZE` a side: :func:`default_factor`),
+as
 
     S_t = S₁ + c_t (S₂ − S₁),     c_t = mean over texel t of φ(n·(q − q_b) − d),   φ(s) = clip(½ + s/w, 0, 1),
 
@@ -62,7 +63,7 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["EdgeResult", "reconstruct_edges", "apply_edge_reconstruction", "edge_coverage", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS",
+__all__ = ["EdgeResult", "reconstruct_edges", "apply_edge_reconstruction", "edge_coverage", "default_factor", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS",
            "COLOUR_RADIUS", "MIN_COLOUR_TEXELS", "MIN_WIDTH", "MAX_WIDTH", "ACCEPT_RATIO", "FOOTPRINT_POINTS",
            "BOUNDARY_DILATE", "SEEN_MIN"]
 
@@ -139,6 +140,15 @@ class EdgeResult:
                 "seconds": round(float(self.seconds), 2)}
 
 
+def default_factor(width, height):
+    """The raster factor for a classical texture of ``width`` × ``height`` texels: :data:`EDGE_FACTOR`, lowered (to
+    1 at least) so that the finer raster stays within :data:`.texture.MAX_TEXTURE_SIZE` texels per side (its
+    values are factor² times the classical texture's memory, in every render that loads it)."""
+    from .texture import MAX_TEXTURE_SIZE
+
+    return int(max(1, min(EDGE_FACTOR, MAX_TEXTURE_SIZE // max(int(width), int(height), 1))))
+
+
 def edge_coverage(q, theta, d, w):
     """Mean of φ(n·q − d) over sub-points: q (T, S, 2) texel coordinates relative to the edge's texel, θ, d, w
     arrays (B,) → coverage (B, T) in 0..1 (φ(s) = clip(½ + s/w, 0, 1), n = (cos θ, sin θ))."""
@@ -196,7 +206,7 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
         The captures it was estimated from (band values in the camera's band order).
     camera : reflectfit.sensors.Camera
     factor : int, optional
-        Fine texels per classical texel along u and v (default :data:`EDGE_FACTOR`, 1 … 4).
+        Fine texels per classical texel along u and v, 1 … 4 (default :func:`default_factor`).
     progress : callable, optional
         ``progress(fraction, message)``.
 
@@ -211,12 +221,13 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
     from .texture_refine import boundary_texels
 
     t_start = time.perf_counter()
-    f = EDGE_FACTOR if factor is None else factor
-    if not isinstance(f, (int, np.integer)) or isinstance(f, bool) or not 1 <= int(f) <= 4:
+    f = factor
+    if f is not None and (not isinstance(f, (int, np.integer)) or isinstance(f, bool) or not 1 <= int(f) <= 4):
         raise InputError(f"the edge factor must be an integer from 1 to 4, got {factor!r}")
-    f = int(f)
     if getattr(estimate.params, "textured", False) is False or estimate.texel_var is None:
         raise InputError("the edge reconstruction needs a textured estimate (a reflectance texture)")
+    f = default_factor(estimate.params.reflectance.width, estimate.params.reflectance.height) if f is None \
+        else int(f)
     if len(captures) != len(estimate.geometry):
         raise InputError(f"{len(captures)} capture(s) for an estimate of {len(estimate.geometry)} capture(s)")
     tex0 = estimate.params.reflectance
