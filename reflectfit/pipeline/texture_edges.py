@@ -214,6 +214,7 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
     -------
     EdgeResult
     """
+    from scipy.ndimage import binary_dilation
     from scipy.spatial import cKDTree
 
     from ..textures import ReflectanceTexture
@@ -246,17 +247,30 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
     centres = np.log(np.maximum(np.asarray(estimate.colours, float), 1e-300))
     valid = seen_mask & np.all(np.isfinite(tx), axis=-1) & np.all(tx > 0, axis=-1)
     logt = np.log(np.where(valid[..., None], tx, 1.0))
-    lab = np.argmin(np.sum((logt[:, :, None, :] - centres[None, None]) ** 2, axis=-1), axis=-1)
+    lab = np.zeros((H, W), int)
+    best = np.full((H, W), np.inf)
+    for i, ctr in enumerate(centres):                      # one cluster at a time (memory: H·W, not H·W·C·K)
+        d2 = np.sum((logt - ctr) ** 2, axis=-1)
+        lab = np.where(d2 < best, i, lab)
+        best = np.minimum(best, d2)
     interior = valid & ~boundary
     lab = np.where(interior, lab, -1)
 
     # pixels: body values, variances, footprints in fine texel coordinates -------------------------------------
     a_n, b_n = estimate.noise
     fine = (W * f, H * f)
+    # only the pixels whose centre lies near a boundary texel enter any fit
+    R = NEIGHBOURHOOD_TEXELS
+    near = binary_dilation(boundary, structure=np.ones((3, 3), bool), iterations=R + 1) if boundary.any() \
+        else boundary
     xs, vs, Xs, Ys, cen = [], [], [], [], []
     for c, (g, rows) in enumerate(zip(estimate.geometry, estimate.rows)):
+        s_ = int(round(math.sqrt(g.num_subsamples)))
+        uvc = g.uv[rows][:, (s_ * s_) // 2, :]
+        cx = np.clip(np.round(uvc[:, 0] * W - 0.5).astype(int), 0, W - 1)
+        cy = np.clip(np.round(uvc[:, 1] * H - 0.5).astype(int), 0, H - 1)
         A = ModelWeights(g, rows).body()
-        good = A > 0.02 * float(np.max(A))
+        good = (A > 0.02 * float(np.max(A))) & near[cy, cx]
         m = np.asarray(captures[c], float)[g.pixels[rows, 0], g.pixels[rows, 1]]
         x = np.asarray(estimate.pixel_x[c], float)
         var = (a_n * np.maximum(m, 0.0) + b_n) / np.maximum(A, 1e-300)[:, None] ** 2
@@ -266,7 +280,7 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
         cen.append((ctr + 0.5) / f - 0.5)                   # classical texel coordinates
     x_pix, v_pix = np.concatenate(xs), np.concatenate(vs)
     X_pix, Y_pix, centre = np.concatenate(Xs), np.concatenate(Ys), np.concatenate(cen)
-    tree = cKDTree(centre)
+    tree = cKDTree(centre) if len(centre) else None
 
     values0 = np.asarray(tex0.values, np.float64)
     out_values = _upsample(values0, f)
@@ -274,7 +288,6 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
     accepted = np.zeros((H, W), bool)
     widths, chi_cl_sum, chi_e_sum = [], 0.0, 0.0
 
-    R = NEIGHBOURHOOD_TEXELS
     margin = 1
     side = f * (2 * (R + margin) + 1)
     # sub-points of the box's fine texels, in classical texel coordinates relative to the centre texel
@@ -290,7 +303,7 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
                      axis=-1)                                                      # (side², 2)
     own = (np.abs(q_cen[:, 0]) < 0.5) & (np.abs(q_cen[:, 1]) < 0.5)                # b's own fine texels
 
-    cand = np.argwhere(boundary)
+    cand = np.argwhere(boundary) if tree is not None else np.zeros((0, 2), int)
     fitted = 0
     for start in range(0, len(cand), _CHUNK):
         chunk = cand[start:start + _CHUNK]
