@@ -173,7 +173,15 @@ def texture_xyz(texture, illuminant="D65"):
     wl = np.arange(380.0, 780.0 + 1e-9, 5.0)
     E = illuminant if isinstance(illuminant, Spectrum) else named_illuminant(illuminant)
     e = E(wl)
-    return XYZ_on_grid(texture.at(wl), wl, illuminant=e) / XYZ_on_grid(e, wl)[1]
+    white = XYZ_on_grid(e, wl)[1]
+    # in blocks of rows, so that a large texture's spectra on the 5-nm grid are never all in memory at once
+    H, W = texture.height, texture.width
+    step = max(1, 65536 // max(W, 1))
+    out = np.empty((H, W, 3))
+    for y0 in range(0, H, step):
+        rows = ReflectanceTexture(texture.wavelengths_nm, texture.values[y0:y0 + step], None)
+        out[y0:y0 + step] = XYZ_on_grid(rows.at(wl), wl, illuminant=e) / white
+    return out
 
 
 def reflectance_lab(values, wavelengths_nm, illuminant="D65"):
