@@ -154,3 +154,35 @@ def test_sharp_boundary_is_reconstructed_and_a_smooth_one_kept(tmp_path):
     r = reconstruct_edges(est, [cap], cam, factor=2)
     assert r.accepted_texels == 0, r.summary()
     assert r.texture is est.params.reflectance
+
+
+@pytest.mark.slow
+def test_estimate_command_writes_sharp_edges_by_default(tmp_path):
+    """``reflectfit estimate --textured`` on the two-colour sharp capture writes the 2× finer texture with its
+    edges (params.json's diagnostics and report.md say how many); ``--no-sharp-edges`` writes the classical
+    size."""
+    import json
+
+    from cli_helpers import run_cli
+
+    from reflectfit.params import read_params
+    from reflectfit.sensors import write_exr
+
+    pattern, colours, softness = CASES["two-sharp"]
+    cap, scene, truth, info = _capture(tmp_path, pattern, colours, softness)
+    write_exr(tmp_path / "cap.exr", cap, [f"F{w}" for w in (420, 465, 515, 565, 615, 665)])
+    sizes = []
+    for extra in ([], ["--no-sharp-edges"]):
+        out = tmp_path / ("fit" + "".join(extra))
+        r = run_cli("estimate", tmp_path / "cap.exr", "--scene", scene, "--out", out, "--saturation",
+                    info["saturation"], "--textured", *extra)
+        assert r.returncode == 0, r.stderr
+        p = read_params(out / "params.json")
+        sizes.append((p.reflectance.width, p.reflectance.height))
+        d = json.loads((out / "params.json").read_text())["diagnostics"]
+        if not extra:
+            assert d["edge_reconstruction"]["accepted_texels"] > 0
+            assert "## Sharp boundaries" in (out / "report.md").read_text()
+        else:
+            assert "edge_reconstruction" not in d
+    assert sizes[0] == (2 * sizes[1][0], 2 * sizes[1][1]), sizes

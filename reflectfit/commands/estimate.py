@@ -172,13 +172,17 @@ def run(args):
         try:
             tex = estimate_texture(captures, scenes, camera, saturation=args.saturation, mask=mask, valid=valid,
                                    texture_size=args.texture_size, progress=progress,
-                                   capture_names=list(args.captures),
-                                   sharp_edges=not args.no_sharp_edges and args.materials is None)
+                                   capture_names=list(args.captures), sharp_edges=False)
             if args.refine_texture and (args.textured or not tex.uniform):
                 from ..pipeline.texture import apply_texture_refinement
 
                 tex = apply_texture_refinement(tex, captures, camera, progress=progress,
                                                seed=args.seed)
+            # sharp boundaries last (on the refined texture), and only for a texture that will be written
+            if not args.no_sharp_edges and args.materials is None and (args.textured or not tex.uniform):
+                from ..pipeline.texture_edges import apply_edge_reconstruction
+
+                tex = apply_edge_reconstruction(tex, captures, camera, progress=progress)
         except InputError:
             if args.textured:
                 raise

@@ -692,16 +692,15 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
                              "describe the classical texture); give one of them")
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         result = _estimate_texture(captures, scenes, camera, **kwargs)
+    result.diagnostics["texture_size_given"] = kwargs.get("texture_size") is not None
     if refine_texture:
         result = apply_texture_refinement(result, captures, camera, progress=kwargs.get("progress"),
                                           **(refine_options or {}))
     if sharp_edges:
         from .texture_edges import apply_edge_reconstruction
 
-        options = dict(edge_options or {})
-        if kwargs.get("texture_size") is not None:
-            options.setdefault("factor", 1)            # a texture size asked for is the size written
-        result = apply_edge_reconstruction(result, captures, camera, progress=kwargs.get("progress"), **options)
+        result = apply_edge_reconstruction(result, captures, camera, progress=kwargs.get("progress"),
+                                           **(edge_options or {}))
     return result if materials is None else apply_materials(result, materials)
 
 

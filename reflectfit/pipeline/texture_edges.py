@@ -365,7 +365,8 @@ def apply_edge_reconstruction(result, captures, camera, *, progress=None, **opti
     """``result`` with the sharp boundaries of its texture reconstructed (:func:`reconstruct_edges`).
 
     When ``result`` already has reconstructed edges (``result.edges``), they are made again from the texture they
-    were made on (``result.edges.base_texture``). ``params.reflectance`` becomes the new texture (unchanged when
+    were made on (``result.edges.base_texture``). When its texture size was given (``estimate_texture``'s
+    ``texture_size``), the edges are made on that raster (factor 1) unless ``factor`` is given. ``params.reflectance`` becomes the new texture (unchanged when
     no edge is accepted), ``result.edges`` the :class:`EdgeResult`; ``diagnostics["edge_reconstruction"]`` holds
     its summary, ``diagnostics["texture_size"]`` and ``["texels_seen"]`` describe the texture written, and
     ``timings["edges"]`` the time.
@@ -376,6 +377,8 @@ def apply_edge_reconstruction(result, captures, camera, *, progress=None, **opti
 
     if result.edges is not None:
         result.params.reflectance = result.edges.base_texture
+    if "factor" not in options and result.diagnostics.get("texture_size_given"):
+        options["factor"] = 1                              # a texture size asked for is the size written
     captures = [np.asarray(c, np.float64) for c in captures]
     edges = reconstruct_edges(result, captures, camera, progress=report, **options)
     result.params.reflectance = edges.texture
