@@ -186,3 +186,15 @@ def test_estimate_command_writes_sharp_edges_by_default(tmp_path):
         else:
             assert "edge_reconstruction" not in d
     assert sizes[0] == (2 * sizes[1][0], 2 * sizes[1][1]), sizes
+
+
+def test_sharp_edges_option_checks():
+    """``--sharp-edges`` with ``--materials`` or ``--uniform``: one-line InputErrors before anything is read."""
+    from reflectfit.errors import InputError
+    from reflectfit.pipeline.uniform_or_textured import check_options
+
+    with pytest.raises(InputError, match="--sharp-edges and --materials cannot be combined"):
+        check_options("auto", materials=2, sharp_edges=True)
+    with pytest.raises(InputError, match="--sharp-edges applies to a textured estimate"):
+        check_options("uniform", sharp_edges=True)
+    assert check_options("auto", sharp_edges=False) == [] and check_options("textured", materials=2) == ["--materials"]

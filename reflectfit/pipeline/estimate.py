@@ -63,7 +63,7 @@ from ..forward.scene import object_initial_guess, reference_luminance, scene_ill
 from ..params import ModelParams
 from ..spectra import GRID_NM, Spectrum, luminance
 
-__all__ = ["EstimateResult", "estimate", "load_inputs", "Progress", "STAGES", "INDIRECT_ITERATIONS", "INDIRECT_SPP",
+__all__ = ["EstimateResult", "TexturedObject", "estimate", "load_inputs", "Progress", "STAGES", "INDIRECT_ITERATIONS", "INDIRECT_SPP",
            "LIGHT_NFEV", "LIGHT_CHECK_NFEV"]
 
 #: Least-squares evaluations of the light-position fit (``refine_light``) and of the consistency check.
@@ -75,6 +75,17 @@ INDIRECT_ITERATIONS = 3
 #: Samples per pixel of each of the two renders per step of the indirect-light correction (the first step's
 #: Monte Carlo noise, like its other errors, is damped by the later steps: it gets a quarter).
 INDIRECT_SPP = 256
+
+
+class TexturedObject(Exception):
+    """Raised by :func:`estimate` with ``texture_check=True`` when the uniform fit's residual shows a body colour
+    that varies over the surface (:mod:`.texture_decision`); ``evidence`` is the
+    :class:`~.texture_decision.TextureEvidence`. The caller estimates a texture instead
+    (:func:`reflectfit.pipeline.texture.estimate_texture`)."""
+
+    def __init__(self, evidence):
+        super().__init__(evidence.describe())
+        self.evidence = evidence
 
 
 class Progress:
@@ -226,7 +237,7 @@ def load_inputs(capture_paths, scene_paths, camera, *, with_valid=False):
 def estimate(captures, scenes, camera, *, saturation=None, mask=None, valid=None, progress=None, subsamples=3,
              refine_iterations=None, refine_spp=None, seed=1, capture_names=None, illuminant_exclude=None,
              indirect_iterations=None, bin_factor=None, noise=None, illuminant=None, refine_light=False,
-             check_light=True):
+             check_light=True, texture_check=False):
     """Estimate the spectral Torrance–Sparrow parameters from one or several captures.
 
     Parameters
@@ -284,10 +295,20 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, valid=None
     check_light : bool
         Without ``refine_light``: run the same fit briefly and warn when the capture's highlight is inconsistent
         with the stated light positions.
+    texture_check : bool
+        After the classical fit, test its residual for a body colour that varies over the surface
+        (:func:`.texture_decision.texture_evidence`; recorded in the diagnostics either way) and raise
+        :class:`TexturedObject` when it does, before the light check and the refinement (with ``refine_light`` a
+        warning instead: the refined lights belong to the uniform estimate).
 
     Returns
     -------
     EstimateResult
+
+    Raises
+    ------
+    TexturedObject
+        With ``texture_check``, when the evidence says the object is textured.
     """
     if progress is None:
         progress = Progress()
@@ -299,7 +320,8 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, valid=None
                          seed=seed, capture_names=capture_names, illuminant_exclude=illuminant_exclude,
                          indirect_iterations=INDIRECT_ITERATIONS if indirect_iterations is None
                          else int(indirect_iterations), bin_factor=bin_factor, noise=noise,
-                         illuminant=illuminant, refine_light=bool(refine_light), check_light=bool(check_light))
+                         illuminant=illuminant, refine_light=bool(refine_light), check_light=bool(check_light),
+                         texture_check=bool(texture_check))
     finally:
         if hasattr(progress, "close"):
             progress.close()
@@ -307,7 +329,7 @@ def estimate(captures, scenes, camera, *, saturation=None, mask=None, valid=None
 
 def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, subsamples, refine_iterations,
               refine_spp, seed, capture_names, illuminant_exclude, indirect_iterations, bin_factor, noise, illuminant,
-              refine_light, check_light):
+              refine_light, check_light, texture_check):
     """The body of :func:`estimate` (``progress`` already resolved to a callable or ``None``)."""
     from ..forward.render import render_indirect
     from ..forward.scene import LoadedScene, interreflection_depth, load_scene, reload_with_params
@@ -432,7 +454,24 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                      lum_ref=lum_ref, illuminant_exclude=illuminant_exclude, given_illuminant=illuminant,
                      saturation=saturation, regions=regions,
                      paths=paths, timings=timings, report=report)
-        fit, ill, refl, classical = _classical(values, **stage)
+        interreflecting = [interreflection_depth(s) is not None for s in fit_scenes]
+        evidence = []
+
+        def check(values):
+            """Uniform or textured (texture_check): on the geometric fit, before the spectra are estimated."""
+            def run(fit):
+                from .texture_decision import texture_evidence
+
+                ev = texture_evidence(values, fit, geometry, rows, [c.shape for c in fit_captures])
+                evidence[:] = [ev]
+                if ev.textured and not refine_light:
+                    raise TexturedObject(ev)
+            return run if texture_check else None
+
+        # on an interreflecting scene the check waits for the values corrected for the indirect light (a
+        # concavity's interreflected light has another colour)
+        last_check = any(interreflecting) and indirect_iterations > 0
+        fit, ill, refl, classical = _classical(values, check=None if last_check else check(values), **stage)
         fitted_values = values        # what the classical fit saw (the captures minus interreflections, if any)
         variances = None
         if noise_models is not None:
@@ -446,7 +485,6 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                 v = np.ones_like(c)
                 v[g.pixels[rr, 0], g.pixels[rr, 1]] = sd ** 2
                 variances.append(v)
-        interreflecting = [interreflection_depth(s) is not None for s in fit_scenes]
         indirect_log = []
         if any(interreflecting) and indirect_iterations > 0:
             # the classical model holds direct light only: subtract the interreflected light of the current
@@ -469,7 +507,9 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                     corrected.append(v - ind_rows)
                 timings["indirect"] = timings.get("indirect", 0.0) + time.perf_counter() - t0
                 gamma_before = classical.gamma
-                fit, ill, refl, classical = _classical(corrected, start=fit, **stage)
+                last = it == int(indirect_iterations) - 1
+                fit, ill, refl, classical = _classical(corrected, start=fit,
+                                                       check=check(corrected) if last else None, **stage)
                 fitted_values = corrected
                 indirect_log.append({"iteration": it + 1, "indirect_share": share,
                                      "gamma_before": float(gamma_before), "gamma_after": float(classical.gamma)})
@@ -477,7 +517,8 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                 "iterations": int(indirect_iterations), "spp": INDIRECT_SPP, "log": indirect_log}
         return dict(fit_scenes=fit_scenes, fit_captures=fit_captures, geometry=geometry, regions=regions,
                     rows=rows, fit=fit, ill=ill, refl=refl, classical=classical, offsets=offsets,
-                    values=fitted_values, noise_models=noise_models, variances=variances)
+                    values=fitted_values, noise_models=noise_models, variances=variances,
+                    evidence=evidence[0] if evidence else None)
 
     gamma0, n0 = object_initial_guess(loaded[0])
     lum_ref = reference_luminance(loaded[0])
@@ -535,6 +576,11 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
             for p, info in zip(light_fit.stderr[0], loaded[0].lights)]
     fit_scenes, fit_captures, geometry, regions = st["fit_scenes"], st["fit_captures"], st["geometry"], st["regions"]
     classical.extra["diagnostics"]["bin_factor"] = [int(b) for b in factors]
+    if st["evidence"] is not None:
+        classical.extra["diagnostics"]["texture_evidence"] = st["evidence"].to_json()
+        if st["evidence"].textured:          # only with refine_light: otherwise TexturedObject was raised
+            warnings.append("the body colour varies over the surface (" + st["evidence"].describe() + "), but "
+                            "--refine-light asks for one reflectance; run without it for a reflectance texture")
     for name, r, b, sat in zip(names, regions, factors, saturated_full):
         sat_obj = int(np.count_nonzero(sat & upsample(r.object, b)))
         if sat_obj:
@@ -622,9 +668,10 @@ def _full_regions(r, b, saturated, excluded):
 
 
 def _classical(values, *, weights, camera, loaded, names, gamma0, n0, lum_ref, illuminant_exclude, saturation,
-               regions, paths, timings, report, start=None, noise_sd=None, given_illuminant=None):
+               regions, paths, timings, report, start=None, noise_sd=None, given_illuminant=None, check=None):
     """Stages 4 (geometric fit) and 5 (spectra) on the fitted pixels' band ``values`` (one array per capture).
 
+    ``check(fit)``, when given, runs on the geometric fit before the spectra (estimate's texture_check).
     Returns (GeometricFit, IlluminantEstimate or None, ReflectanceEstimate, ModelParams); the warnings of the
     geometric fit stay on it; timings accumulate (the stages run again for the indirect-light correction).
     """
@@ -638,6 +685,8 @@ def _classical(values, *, weights, camera, loaded, names, gamma0, n0, lum_ref, i
                         progress=lambda f, m: report("geometric", f, m))
     timings["geometric"] = timings.get("geometric", 0.0) + time.perf_counter() - t0
     report("geometric", 1.0, f"γ = {fit.gamma_rad:.4g} rad")
+    if check is not None:
+        check(fit)                        # may raise TexturedObject (estimate's texture_check)
 
     t0 = time.perf_counter()
     report("spectra", 0.0, "illuminant")
