@@ -5,6 +5,7 @@
                         [--camera CAMERA.csv] --out DIR [--saturation V] [--mask MASK.png|.exr]
                         [--full-well E [--read-noise E] | --noise-weights] [--illuminant SPD.csv|NAME]
                         [--textured | --uniform] [--texture-size W H] [--materials K | --no-refine-texture]
+                        [--no-sharp-edges]
 
 Writes DIR/params.json, DIR/fitted.exr, DIR/residual.exr/.png, DIR/spectra.png, DIR/convergence.png,
 DIR/regions.png and DIR/report.md (see :mod:`reflectfit.pipeline.report`); progress is shown on a terminal.
@@ -73,6 +74,10 @@ def add_parser(sub):
                    help="with a texture: refine the texels on colour boundaries by differentiable rendering "
                         "(geometry held; kept only when held-out pixels fit better; docs/textures.md); on by "
                         "default, except with --materials")
+    p.add_argument("--sharp-edges", action=argparse.BooleanOptionalAction, default=None,
+                   help="with a texture: reconstruct sharp colour boundaries below the texel size where the "
+                        "pixels show them (on a 2x finer texture; smooth blends keep their texels; "
+                        "docs/textures.md); on by default, except with --materials")
     noise = p.add_argument_group("band noise weights (default: none, uniform weights)")
     noise.add_argument("--full-well", type=positive_float, default=None, metavar="E",
                        help="weight the fits by the sensor's noise: its full well in electrons at --saturation "
@@ -124,7 +129,7 @@ def run(args):
     if args.full_well is not None and args.saturation is None:
         raise InputError("--full-well needs --saturation (the band value of the full well)")
     check_options(kind, texture_size=args.texture_size, materials=args.materials,
-                  refine_texture=args.refine_texture, refine_light=args.refine_light)
+                  refine_texture=args.refine_texture, refine_light=args.refine_light, sharp_edges=args.sharp_edges)
     camera = load_camera(args.camera if args.camera is not None else manifest_camera_of(args.captures))
     given = None
     if args.illuminant is not None:
@@ -143,7 +148,8 @@ def run(args):
             raise InputError(f"{args.mask}: one mask for captures of different sizes")
     notices = []
     result = estimate_object(captures, scenes, camera, kind=kind, texture_size=args.texture_size,
-                             materials=args.materials, refine_texture=args.refine_texture, notices=notices,
+                             materials=args.materials, refine_texture=args.refine_texture,
+                             sharp_edges=args.sharp_edges, notices=notices,
                              saturation=args.saturation, mask=mask, valid=valid, refine_iterations=args.iterations,
                              refine_spp=args.refine_spp, seed=args.seed, refine_light=args.refine_light,
                              capture_names=list(args.captures), noise=noise, illuminant=given)
@@ -175,6 +181,7 @@ def _write_texture(tex, captures, camera, out):
           + ", ".join(f"{q:.3g}" for q in quality)
           + (f"; texture refinement {'accepted' if tex.refinement.accepted else 'not accepted'}"
              if tex.refinement is not None else "")
+          + (f"; {tex.edges.accepted_texels} boundary texels with a sharp edge" if tex.edges is not None else "")
           + (f"; {tex.materials.count} materials, ΔE00 to the free texture median "
              f"{tex.materials.residual_delta_e00['median']:.2f} / 95th "
              f"{tex.materials.residual_delta_e00['p95']:.2f}" if tex.materials is not None else ""),

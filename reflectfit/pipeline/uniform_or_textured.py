@@ -3,7 +3,8 @@
 :func:`estimate_object` runs the uniform pipeline (:func:`.estimate.estimate`) and, for an object with UV
 coordinates whose body colour the uniform fit's residual shows varying over the surface
 (:mod:`.texture_decision`), the textured one instead (:func:`.texture.estimate_texture`, refined through the
-renderer by default, :mod:`.texture_refine`); ``kind`` forces either. :func:`write_object_outputs` writes the files
+renderer by default, :mod:`.texture_refine`, then its sharp boundaries reconstructed below the texel size by
+default, :mod:`.texture_edges`); ``kind`` forces either. :func:`write_object_outputs` writes the files
 of whichever it is.
 """
 
@@ -17,7 +18,7 @@ KINDS = ("auto", "uniform", "textured")
 
 
 def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None, materials=None,
-                    refine_texture=None, progress=None, notices=None, **options):
+                    refine_texture=None, sharp_edges=None, progress=None, notices=None, **options):
     """The uniform or the textured estimate of the object, as ``kind`` and the evidence say.
 
     Parameters
@@ -31,6 +32,9 @@ def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None,
         Regularise a texture towards this many reflectances (:mod:`.texture_materials`; no refinement then).
     refine_texture : bool, optional
         Refine a texture by differentiable rendering; default: yes, unless ``materials``.
+    sharp_edges : bool, optional
+        Reconstruct a texture's sharp colour boundaries below the texel size (:mod:`.texture_edges`, after the
+        refinement); default: yes, unless ``materials``.
     progress : callable or bool, optional
         As for :func:`.estimate.estimate`.
     notices : list, optional
@@ -49,7 +53,8 @@ def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None,
 
     notices = notices if notices is not None else []
     texture_options = check_options(kind, texture_size=texture_size, materials=materials,
-                                    refine_texture=refine_texture, refine_light=options.get("refine_light"))
+                                    refine_texture=refine_texture, refine_light=options.get("refine_light"),
+                                    sharp_edges=sharp_edges)
     with_uv = all(has_uv(s) for s in scenes)
     if kind != "textured" and not with_uv and texture_options:
         raise InputError(f"{texture_options[0]} applies to a textured estimate (the object needs UV coordinates)")
@@ -71,7 +76,8 @@ def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None,
     if options.get("illuminant") is not None:
         notices.append("--illuminant is not used by the textured estimate (E is estimated from the highlights)")
     try:
-        tex = _texture(captures, scenes, camera, texture_size, materials, refine_texture, progress, options)
+        tex = _texture(captures, scenes, camera, texture_size, materials, refine_texture, progress, options,
+                       sharp_edges=sharp_edges)
     except InputError as e:
         if kind == "textured":
             raise
@@ -89,14 +95,16 @@ def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None,
     return tex
 
 
-def check_options(kind, *, texture_size=None, materials=None, refine_texture=None, refine_light=False):
+def check_options(kind, *, texture_size=None, materials=None, refine_texture=None, refine_light=False,
+                  sharp_edges=None):
     """Refuse impossible combinations with a one-line :class:`InputError` (before anything is read or estimated);
     returns the texture options given (their flags)."""
     if kind not in KINDS:
         raise InputError(f"kind '{kind}': choose from {', '.join(KINDS)}")
     texture_options = [name for name, given in (("--texture-size", texture_size is not None),
                                                 ("--materials", materials is not None),
-                                                ("--refine-texture", bool(refine_texture))) if given]
+                                                ("--refine-texture", bool(refine_texture)),
+                                                ("--sharp-edges", bool(sharp_edges))) if given]
     if texture_options and (kind == "uniform" or refine_light):
         raise InputError(f"{texture_options[0]} applies to a textured estimate (SPEC §7); "
                          + ("--uniform asks" if kind == "uniform" else "--refine-light asks")
@@ -107,25 +115,34 @@ def check_options(kind, *, texture_size=None, materials=None, refine_texture=Non
     if materials is not None and refine_texture:
         raise InputError("--refine-texture and --materials cannot be combined (the materials' weights describe the "
                          "classical texture); give one of them")
+    if materials is not None and sharp_edges:
+        raise InputError("--sharp-edges and --materials cannot be combined (the materials' weights describe the "
+                         "classical texels); give one of them")
     if materials is not None and texture_size is not None and materials > texture_size[0] * texture_size[1]:
         raise InputError(f"--materials {materials}: more materials than the {texture_size[0] * texture_size[1]} "
                          "texels of --texture-size")
     return texture_options
 
 
-def _texture(captures, scenes, camera, texture_size, materials, refine_texture, progress, options):
+def _texture(captures, scenes, camera, texture_size, materials, refine_texture, progress, options, *,
+             sharp_edges=None):
     from .estimate import Progress
     from .texture import apply_texture_refinement, estimate_texture
+    from .texture_edges import apply_edge_reconstruction
 
     refine = refine_texture if refine_texture is not None else materials is None
+    edges = sharp_edges if sharp_edges is not None else materials is None
     own = progress is None
     report = Progress() if own else (progress or None)
     try:
         tex = estimate_texture(captures, scenes, camera, saturation=options.get("saturation"),
                                mask=options.get("mask"), valid=options.get("valid"), texture_size=texture_size,
-                               progress=report, mode="textured", capture_names=options.get("capture_names"))
+                               progress=report, mode="textured", capture_names=options.get("capture_names"),
+                               sharp_edges=False)
         if refine:
             tex = apply_texture_refinement(tex, captures, camera, progress=report, seed=options.get("seed", 1))
+        if edges:                                    # last: on the refined texture, once
+            tex = apply_edge_reconstruction(tex, captures, camera, progress=report)
     finally:
         if own:
             report.close()

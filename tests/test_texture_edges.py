@@ -1,0 +1,200 @@
+"""Sub-texel reconstruction of sharp colour boundaries (reflectfit.pipeline.texture_edges).
+
+The helpers are checked against independent references (the exact area fraction of a half-plane, scipy's linear
+interpolation); the method on the 96×72 painted spheres of tests/test_pipeline_texture.py (full well 8000 e⁻, read
+noise 3 e⁻): a sharp two-colour boundary is reconstructed closer to the truth than the classical texels hold it,
+a smooth four-colour blend is left as it was.
+"""
+
+import numpy as np
+import pytest
+
+from test_pipeline_texture import CASES, _capture
+
+
+def test_edge_coverage_is_the_area_fraction_of_the_ramp():
+    """A texel's coverage is the mean of the ramp φ(s) = clip(½ + s/w, 0, 1) over the texel: for a boundary along
+    v (θ = 0) at d, a texel centred at x has the exact mean ∫_{x−½}^{x+½} φ(t − d) dt (integrated here on a grid
+    of 20 001 points). With 64 × 64 sub-points the midpoint rule is within 1/128 for a step (w → 0) and far closer
+    for a ramp: tolerance 0.008."""
+    from reflectfit.pipeline.texture_edges import edge_coverage
+
+    n = 64
+    o = (np.arange(n) + 0.5) / n - 0.5
+    ox, oy = [a.ravel() for a in np.meshgrid(o, o)]
+    centres = np.array([-1.0, -0.5, 0.0, 0.3, 1.0, 2.0])
+    q = np.stack([centres[:, None] + ox[None, :], np.zeros_like(centres)[:, None] + oy[None, :]], axis=-1)
+    for d, w in ((0.0, 0.01), (0.37, 0.01), (-0.2, 0.8), (0.5, 1.7)):
+        c = edge_coverage(q, np.array([0.0]), np.array([d]), np.array([w]))[0]
+        t = np.linspace(-0.5, 0.5, 20001)
+        exact = np.array([np.clip(0.5 + (x + t - d) / w, 0, 1).mean() for x in centres])
+        assert np.allclose(c, exact, atol=0.008), (d, w, c, exact)
+    # a rotated boundary: θ = π flips the sides
+    c0 = edge_coverage(q, np.array([0.0]), np.array([0.3]), np.array([0.5]))[0]
+    c1 = edge_coverage(q, np.array([np.pi]), np.array([-0.3]), np.array([0.5]))[0]
+    assert np.allclose(c0 + c1, 1.0, atol=1e-9)
+
+
+def test_local_operator_is_bilinear_interpolation():
+    """Each row of the local operator, applied to texel values on the box, is the mean over the pixel's points of
+    the bilinear interpolation with texel centres at integers (the ``spectral_bitmap`` filter): equal to
+    ``scipy.ndimage.map_coordinates(order=1)`` to rounding, and its rows sum to 1 when every point is inside."""
+    from scipy.ndimage import map_coordinates
+
+    from reflectfit.pipeline.texture_edges import _local_operator
+
+    rng = np.random.default_rng(4)
+    side = 9
+    vals = rng.random((side, side))
+    origin = np.array([10.0, 20.0])
+    X = origin[0] + 1.0 + rng.random((5, 16)) * (side - 3)
+    Y = origin[1] + 1.0 + rng.random((5, 16)) * (side - 3)
+    F = _local_operator(X, Y, origin, side)
+    ref = map_coordinates(vals, [Y - origin[1], X - origin[0]], order=1).mean(axis=1)
+    assert np.allclose(F @ vals.ravel(), ref, atol=1e-12)
+    assert np.allclose(F.sum(axis=1), 1.0, atol=1e-12)
+
+
+def test_bad_factor_is_an_input_error():
+    from reflectfit.errors import InputError
+    from reflectfit.pipeline.texture_edges import reconstruct_edges
+
+    for bad in (0, 5, 1.5, "2", True):
+        with pytest.raises(InputError, match="edge factor"):
+            reconstruct_edges(None, [], None, factor=bad)
+
+
+def test_default_factor_keeps_the_raster_within_the_size_limit():
+    """Factor 2 for the benchmark's 423×275 texture (846×550 ≤ 1024); 1 once doubling would pass 1024 texels a
+    side (a 640×480 capture's texture), so the finer raster never exceeds the classical size limit."""
+    from reflectfit.pipeline.texture import MAX_TEXTURE_SIZE
+    from reflectfit.pipeline.texture_edges import EDGE_FACTOR, default_factor
+
+    assert EDGE_FACTOR == 2 and MAX_TEXTURE_SIZE == 1024
+    assert default_factor(423, 275) == 2 and default_factor(512, 100) == 2
+    assert default_factor(513, 100) == 1 and default_factor(1024, 1024) == 1 and default_factor(4, 4) == 2
+
+
+def test_edges_with_materials_is_an_input_error():
+    """The materials' weights describe the classical texels: asking for both stops before any estimation."""
+    from reflectfit.errors import InputError
+    from reflectfit.pipeline.texture import estimate_texture
+
+    with pytest.raises(InputError, match="cannot be combined"):
+        estimate_texture([], [], None, materials=2, sharp_edges=True)
+
+
+def _truth_on(texture, pattern, colours, *, n=4):
+    """The true reflectance (the 512×256 painted texture through the bilinear filter) averaged over each texel of
+    ``texture``'s raster, on its wavelengths."""
+    from scipy.ndimage import map_coordinates
+
+    from reflectfit import painted
+
+    _, w512 = painted.painted_texture(pattern, colours, size=(512, 256))
+    spectra = painted.colourchecker_spectra(colours, texture.wavelengths_nm)
+    Wt, Ht = texture.width, texture.height
+    o = (np.arange(n) + 0.5) / n
+    u = ((np.arange(Wt)[:, None] + o[None, :]).ravel()) / Wt
+    v = ((np.arange(Ht)[:, None] + o[None, :]).ravel()) / Ht
+    U, V = np.meshgrid(u, v)
+    X, Y = U * 512 - 0.5, V * 256 - 0.5
+    w = np.stack([map_coordinates(w512[..., r], [Y, X], order=1, mode="wrap") for r in range(len(colours))], -1)
+    w = w.reshape(Ht, n, Wt, n, -1).mean(axis=(1, 3))
+    return w @ spectra, w
+
+
+@pytest.mark.slow
+def test_sharp_boundary_is_reconstructed_and_a_smooth_one_kept(tmp_path):
+    """Two colours with a sharp boundary: edges are accepted on boundary texels, and on the fine texels across
+    the boundary (true mixture 5–95 %) the reconstructed reflectance is closer to the truth than the classical
+    texture sampled there — mean |S − S_true| at most 0.6 of the classical one's (measured 0.37 on this
+    capture; the classical texels hold the boundary blurred over about two pixels), after one global scale
+    (α is shared with the truth only up to a factor). Four colours blended smoothly (the blend is ~5 texels
+    wide): no edge is accepted and the texture is returned unchanged."""
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.pipeline.texture_edges import _upsample, reconstruct_edges
+    from reflectfit.sensors import default_camera
+
+    cam = default_camera()
+    pattern, colours, softness = CASES["two-sharp"]
+    cap, scene, truth, info = _capture(tmp_path, pattern, colours, softness)
+    est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], sharp_edges=False)
+    r = reconstruct_edges(est, [cap], cam, factor=2)
+    assert r.accepted_texels > 0.5 * r.boundary_texels, r.summary()
+    t = r.texture
+    assert (t.width, t.height) == (2 * est.params.reflectance.width, 2 * est.params.reflectance.height)
+    true_S, w = _truth_on(t, pattern, colours)
+    cls = _upsample(est.params.reflectance.values, 2)
+    acc = np.repeat(np.repeat(r.accepted, 2, axis=0), 2, axis=1)
+    mix = acc & (w.max(axis=-1) < 0.95) & (t.seen > 0.9)
+    assert mix.sum() > 50, mix.sum()
+    seen = t.seen > 0.9
+    err = []
+    for vals in (t.values, cls):
+        k = float(np.sum(vals[seen] * true_S[seen]) / np.sum(vals[seen] ** 2))
+        err.append(float(np.mean(np.abs(k * vals[mix] - true_S[mix]))))
+    assert err[0] <= 0.6 * err[1], err
+    # apply_edge_reconstruction puts the edges on the estimate; --materials then gives them up (the classical
+    # texels are what the materials describe)
+    from reflectfit.pipeline.texture_edges import apply_edge_reconstruction
+    from reflectfit.pipeline.texture_materials import apply_materials
+
+    classical = est.params.reflectance
+    e = apply_edge_reconstruction(est, [cap], cam)
+    assert e.edges is not None and e.params.reflectance.width == 2 * classical.width
+    assert e.diagnostics["texture_size"] == [2 * classical.width, 2 * classical.height]
+    m = apply_materials(e, 2)
+    assert m.edges is None and m.params.reflectance.values.shape == classical.values.shape
+    assert m.diagnostics["texture_size"] == [classical.width, classical.height]
+
+    pattern, colours, softness = CASES["four-smooth"]
+    cap, scene, truth, info = _capture(tmp_path, pattern, colours, softness)
+    est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], sharp_edges=False)
+    r = reconstruct_edges(est, [cap], cam, factor=2)
+    assert r.accepted_texels == 0, r.summary()
+    assert r.texture is est.params.reflectance
+
+
+@pytest.mark.slow
+def test_estimate_command_writes_sharp_edges_by_default(tmp_path):
+    """``reflectfit estimate --textured`` on the two-colour sharp capture writes the 2× finer texture with its
+    edges (params.json's diagnostics and report.md say how many); ``--no-sharp-edges`` writes the classical
+    size."""
+    import json
+
+    from cli_helpers import run_cli
+
+    from reflectfit.params import read_params
+    from reflectfit.sensors import write_exr
+
+    pattern, colours, softness = CASES["two-sharp"]
+    cap, scene, truth, info = _capture(tmp_path, pattern, colours, softness)
+    write_exr(tmp_path / "cap.exr", cap, [f"F{w}" for w in (420, 465, 515, 565, 615, 665)])
+    sizes = []
+    for extra in ([], ["--no-sharp-edges"]):
+        out = tmp_path / ("fit" + "".join(extra))
+        r = run_cli("estimate", tmp_path / "cap.exr", "--scene", scene, "--out", out, "--saturation",
+                    info["saturation"], "--textured", *extra)
+        assert r.returncode == 0, r.stderr
+        p = read_params(out / "params.json")
+        sizes.append((p.reflectance.width, p.reflectance.height))
+        d = json.loads((out / "params.json").read_text())["diagnostics"]
+        if not extra:
+            assert d["edge_reconstruction"]["accepted_texels"] > 0
+            assert "## Sharp boundaries" in (out / "report.md").read_text()
+        else:
+            assert "edge_reconstruction" not in d
+    assert sizes[0] == (2 * sizes[1][0], 2 * sizes[1][1]), sizes
+
+
+def test_sharp_edges_option_checks():
+    """``--sharp-edges`` with ``--materials`` or ``--uniform``: one-line InputErrors before anything is read."""
+    from reflectfit.errors import InputError
+    from reflectfit.pipeline.uniform_or_textured import check_options
+
+    with pytest.raises(InputError, match="--sharp-edges and --materials cannot be combined"):
+        check_options("auto", materials=2, sharp_edges=True)
+    with pytest.raises(InputError, match="--sharp-edges applies to a textured estimate"):
+        check_options("uniform", sharp_edges=True)
+    assert check_options("auto", sharp_edges=False) == [] and check_options("textured", materials=2) == ["--materials"]
