@@ -27,7 +27,7 @@ percentile, chromatic 0.010; benchmarks/RESULTS_textures.md), while a print on a
 a factor of several. A grey-only pattern whose greys differ by less than ×1.5 is therefore called uniform, and so is
 a pattern covering less than 3 % of the lit surface.
 
-Measured (benchmarks/bench_texture_decision.py, RESULTS_textures.md): 37 uniform captures (the accuracy table's
+Measured (benchmarks/bench_texture_decision.py, RESULTS_textures.md): 35 uniform captures (the accuracy table's
 cases, noisy and clipped, two lights, a vase with interreflections, area lamps, lights stated 4 % and 10 % off,
 the scaling benchmark's noisy 160×120 … 1392×1040 spheres): share 0 on every one; 10 painted spheres: shares
 0.44–0.82. The thresholds were set on these captures.
