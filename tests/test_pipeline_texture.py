@@ -6,7 +6,8 @@ ColorChecker reflectances (held out of the reflectance prior) painted with bound
 Tolerances: γ within the issue's 2 %; per-texel body colour (texels fully seen and wholly inside one region, one
 global scale) median ΔE00 ≤ 1.5 and 95th percentile ≤ 3.0 — the issue's median bound of 1.0 is for 256×192
 captures (benchmarks/RESULTS_textures.md), where the highlight that fixes E has 7× the pixels; measured here
-0.6–0.7 median and 1.1–1.3 at the 95th percentile.
+(2026-12-17, the classical texture) 0.90 / 0.92 median and 1.50 / 1.29 at the 95th percentile (two-sharp /
+four-smooth).
 """
 
 import numpy as np
