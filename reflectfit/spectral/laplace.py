@@ -118,10 +118,9 @@ def _bound_correction(u, r, J, cov, lower, upper, tol=1e-6):
 
     grad = J.T @ r
     out = 0.0
-    span = np.maximum(np.abs(upper - lower), 1.0)
     for j in np.flatnonzero(np.isfinite(lower) | np.isfinite(upper)):
-        at_lower = np.isfinite(lower[j]) and u[j] - lower[j] <= tol * span[j]
-        at_upper = np.isfinite(upper[j]) and upper[j] - u[j] <= tol * span[j]
+        at_lower = bool(np.isfinite(lower[j]) and u[j] - lower[j] <= tol * max(1.0, abs(float(lower[j]))))
+        at_upper = bool(np.isfinite(upper[j]) and upper[j] - u[j] <= tol * max(1.0, abs(float(upper[j]))))
         if not (at_lower or at_upper):
             continue
         outward = -grad[j] if at_upper else grad[j]          # > 0: the posterior rises beyond the bound
