@@ -151,3 +151,21 @@ def test_bad_band_values(bad, camera):
 def test_bad_exclude(camera, A):
     with pytest.raises(InputError):
         il.estimate_illuminant(A @ _truth("D65"), camera, exclude=("no such lamp",))
+
+
+def test_a_planckian_is_not_pulled_by_a_family_pinned_at_its_range():
+    """CIE A (2856 K, held out of the candidates) through the default camera, noise-free: the daylight family can
+    reach it only at its 4000 K bound with a large correction. Before the backward difference at the end of a
+    shape's range and the Laplace bound correction it kept 16 % of the posterior and the estimate was 0.556° off;
+    now 0.196° (deterministic: noise-free band values, no sampling). Bound 0.35°, between the two."""
+    from reflectfit.sensors import default_camera
+    from reflectfit.spectra import GRID_NM, named_illuminant
+    from reflectfit.spectral import common as sc
+    from reflectfit.spectral.illuminant import estimate_illuminant
+
+    cam = default_camera()
+    E = named_illuminant("A")(GRID_NM)
+    est = estimate_illuminant(sc.band_matrix(cam) @ E, cam, n_samples=0)
+    assert sc.spectral_angle_deg(est.spectrum.values, E) < 0.35
+    daylight = sum(p for label, p in est.posterior if label == "daylight")
+    assert daylight < 0.08, est.posterior[:4]

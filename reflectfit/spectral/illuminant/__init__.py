@@ -23,8 +23,8 @@ Methods (the registry :data:`ILLUMINANT_METHODS`, one module each, in the manner
 
 Every parametric and measured candidate carries a small smooth multiplicative correction (a Gaussian process
 on ln E, :mod:`._candidate`), so that every candidate can reproduce the band values; the evidence weighs how
-much prior mass each needs to; the families' prior weights (:data:`.settings.FAMILY_LOG_PRIOR`) and every other
-setting (:mod:`.settings`) were chosen by cross-validation on held-in data only.
+much prior mass each needs to; every setting (:mod:`.settings`) was chosen by cross-validation on held-in data
+only, and the families' prior weights (:data:`.settings.FAMILY_LOG_PRIOR`) are 0 because no weight passed it.
 
 The returned estimate reproduces the band values within their noise, or says it does not
 (:attr:`IlluminantEstimate.explained`, per-band :attr:`IlluminantEstimate.chi2`).

@@ -45,5 +45,7 @@ PHOSPHOR_COMPONENTS = 4
 #: the commonest lamp's loss.  With 20 CIE daylights (4000–10000 K) added to the held-in lamps (``--daylights 20``)
 #: it chose daylight +1, planck −2, library −4, mixture +8 (held-in mean 0.880 → 0.765): D65 unchanged (0.52°),
 #: D50 0.61° → 0.18°, but D75 0.64° → 2.12°, HP4 white 0.47 → 1.85, LED-B5 1.59° → 2.53°; not applied either
-#: (numbers in benchmarks/RESULTS_generalisation.md).
+#: (numbers in benchmarks/RESULTS_generalisation.md).  With a guard (``--guard 0.05``: criterion the mean over the
+#: lamp kinds measured / smooth / LED / daylight, a change refused if any kind's mean or 90th percentile white ΔE00
+#: rises by more than 5 %) no weight of any family passes on 140 held-in lamps, so the weights stay at 0.
 FAMILY_LOG_PRIOR = {}
