@@ -12,6 +12,7 @@ seed and spp, so common Monte Carlo noise cancels), the estimate's wall-clock ti
 the development runs); "held-out" cases use patterns/colours that were not looked at while choosing them.
 
     python benchmarks/bench_textures.py [--quick] [--classical] [--materials] [--refine] [--cases a,b]
+                                        [--texture-size W H [--edge-variants]]
 
 The default rows are ``estimate_texture``'s default: the classical texels with their sharp boundaries
 reconstructed (reflectfit.pipeline.texture_edges; "edges"). With ``--classical`` the classical texture (the one
@@ -107,7 +108,25 @@ def _classical(est):
     return e
 
 
-def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False, refine=False, classical=False):
+def _edges_variant(est, cap, cam, **options):
+    """A copy of the estimate with its edges made again from the classical texture with ``options``
+    (:func:`reflectfit.pipeline.texture_edges.apply_edge_reconstruction`)."""
+    import copy
+
+    from reflectfit.pipeline.texture_edges import apply_edge_reconstruction
+
+    e = _classical(est)
+    e.diagnostics, e.timings = dict(e.diagnostics), dict(est.timings)
+    return apply_edge_reconstruction(e, [cap], cam, **options)
+
+
+#: ``--edge-variants``: the ways of writing the edges at a fixed texture size (the classical one).
+EDGE_VARIANTS = (("edges fitted on the written raster (factor 1)", {"factor": 1}),
+                 ("edges fitted 2x finer, area-averaged", {"factor": 2, "keep_size": True}))
+
+
+def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False, refine=False, classical=False,
+             texture_size=None, edge_variants=False):
     """The metrics of one case for the free texture, and (``materials``) for the texture regularised towards the
     true number of colours (the same estimate, then ``apply_materials``): a list of one or two dicts."""
     from reflectfit import painted
@@ -123,9 +142,13 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
     truth = painted.textured_params(tmp / f"{name}_truth.exr", tex)
     cap, _, info = simulate(scene, cam, truth, spp=spp, seed=0, full_well=8000, read_noise=3)
     t0 = time.perf_counter()
-    est = estimate_texture([cap], [scene], cam, saturation=info["saturation"])
+    est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], texture_size=texture_size)
     seconds = time.perf_counter() - t0
     variants = [("edges", est, seconds)]
+    if edge_variants:
+        for label, options in EDGE_VARIANTS:
+            e = _edges_variant(est, cap, cam, **options)
+            variants.append((label, e, e.edges.seconds))
     if classical:
         variants.insert(0, ("classical", _classical(est), seconds - est.timings.get("edges", 0.0)))
     if materials:
@@ -170,7 +193,7 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
                "E_angle_deg": angle, "texels": int(mask.sum()), "dE_median": float(np.median(de)),
                "dE_p95": float(np.percentile(de, 95)), "new_view_pct": 100 * out["new view+light"],
                "new_view_seen_pct": 100 * out["seen only"], "new_illuminant_pct": 100 * out["new illuminant A"],
-               "uniform": e.uniform, "size": e.diagnostics["texture_size"], "seconds": secs}
+               "size": e.diagnostics["texture_size"], "seconds": secs}
         if e.materials is not None:
             row["residual"] = e.materials.residual_delta_e00
         if e.refinement is not None:
@@ -194,6 +217,13 @@ def main(argv=None):
                     help="also refine each estimate's texture by differentiable rendering (estimate --refine-texture) "
                          "and print its row under the classical one; its time column is the refinement alone")
     ap.add_argument("--cases", default=None, help="comma-separated case names (default: all)")
+    ap.add_argument("--texture-size", type=int, nargs=2, metavar=("W", "H"), default=None,
+                    help="texture size of the estimates (estimate --texture-size W H; default: the capture's "
+                         "footprint)")
+    ap.add_argument("--edge-variants", action="store_true",
+                    help="also print rows for the edges made from the same classical texture in each way of "
+                         "keeping its size: fitted on that raster (factor 1), or fitted on a 2x finer one and "
+                         "area-averaged onto it; their time column is the edges alone")
     args = ap.parse_args(argv)
     import reflectfit  # noqa: F401
 
@@ -203,15 +233,16 @@ def main(argv=None):
     extra = " ΔE00 to free (median / p95) |" if args.materials else ""
     if args.refine:
         extra += " refined texels | held-out χ²/value classical → refined | peak RSS MiB |"
-    kinds = args.materials or args.refine or args.classical
+    kinds = args.materials or args.refine or args.classical or args.edge_variants
     print("| case | set | texture |" + (" texture kind |" if kinds else "") + " γ err % | E angle ° | texels "
           "| ΔE00 median | ΔE00 p95 | new view+light % | new view+light, seen surface % | new illuminant % | "
-          "uniform? | estimate s |" + extra)
-    print("|---" * (13 + bool(kinds) + args.materials + 3 * args.refine) + "|")
+          "estimate s |" + extra)
+    print("|---" * (12 + bool(kinds) + args.materials + 3 * args.refine) + "|")
     with tempfile.TemporaryDirectory() as d:
         for name, pattern, colours, softness, which in cases:
             for r in run_case(name, pattern, colours, softness, Path(d), materials=args.materials,
-                              refine=args.refine, classical=args.classical):
+                              refine=args.refine, classical=args.classical, texture_size=args.texture_size,
+                              edge_variants=args.edge_variants):
                 kind = f" {r['variant']} |" if kinds else ""
                 res = ""
                 if args.materials:
@@ -228,7 +259,7 @@ def main(argv=None):
                 print(f"| {name} | {which} | {r['size'][0]}×{r['size'][1]} |{kind} {r['gamma_err_pct']:+.2f} | "
                       f"{r['E_angle_deg']:.2f} | {r['texels']} | {r['dE_median']:.2f} | {r['dE_p95']:.2f} | "
                       f"{r['new_view_pct']:.2f} | {r['new_view_seen_pct']:.2f} | {r['new_illuminant_pct']:.2f} | "
-                      f"{r['uniform']} | {r['seconds']:.1f} |{res}", flush=True)
+                      f"{r['seconds']:.1f} |{res}", flush=True)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak RSS of this process: {peak:.0f} MiB")
 

@@ -10,6 +10,8 @@ captures (benchmarks/RESULTS_textures.md), where the highlight that fixes E has 
 four-smooth).
 """
 
+import json
+
 import numpy as np
 import pytest
 
@@ -59,7 +61,7 @@ CASES = {
 @pytest.mark.parametrize("case", list(CASES))
 def test_texture_estimate_accuracy(tmp_path, case):
     """Two colours with a sharp boundary through the highlight; four colours with smooth boundaries meeting at
-    it: γ within 2 %, the object found textured, body colours per texel within the bounds above, E within 3° of
+    it: γ within 2 %, body colours per texel within the bounds above, E within 3° of
     spectral angle (400–700 nm), and every texel not seen has seen = 0 and a filled, finite spectrum."""
     from reflectfit.pipeline.texture import estimate_texture
     from reflectfit.sensors import default_camera
@@ -68,7 +70,6 @@ def test_texture_estimate_accuracy(tmp_path, case):
     pattern, colours, softness = CASES[case]
     cap, scene, truth, info = _capture(tmp_path, pattern, colours, softness)
     est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"])
-    assert not est.uniform
     assert abs(est.params.gamma / truth.gamma - 1) <= 0.02, est.params.gamma
     de = _texel_errors(est, pattern, colours, softness)
     assert de.size > 100
@@ -81,17 +82,17 @@ def test_texture_estimate_accuracy(tmp_path, case):
     assert unseen.any() and np.all(np.isfinite(tex.values)) and np.all(tex.values[unseen].max(axis=-1) > 0)
 
 
-@pytest.mark.slow
-def test_uniform_object_is_found_uniform(tmp_path):
-    """One colour painted everywhere: the evidence says uniform (≥ 97 % of the pixels in colour clusters within
-    5 % of the largest one), while the two-colour object is not (tested above)."""
-    from reflectfit.pipeline.texture import estimate_texture
-    from reflectfit.sensors import default_camera
+def test_estimate_texture_has_no_decision_of_its_own():
+    """The uniform-or-textured decision is the evidence one (pipeline/texture_decision.py, estimate_object's
+    kind="auto", tests/test_texture_decision.py): estimate_texture always estimates a texture, refuses
+    mode="auto" with a one-line InputError before reading anything, and its result has no ``uniform``."""
+    from reflectfit.errors import InputError
+    from reflectfit.pipeline.texture import TextureEstimate, estimate_texture
 
-    cap, scene, truth, info = _capture(tmp_path, "two", ["orange", "orange"])
-    est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"], texture_size=(32, 16))
-    assert est.uniform, est.diagnostics["share_of_other_colours"]
-    assert est.params.reflectance.width == 32 and est.params.reflectance.height == 16
+    with pytest.raises(InputError, match="estimate_object") as e:
+        estimate_texture([], [], None, mode="auto")
+    assert "\n" not in str(e.value)
+    assert "uniform" not in TextureEstimate.__dataclass_fields__
 
 
 @pytest.mark.slow
@@ -114,6 +115,12 @@ def test_estimate_command_textured_end_to_end(tmp_path):
         assert (out / f).is_file(), f
     params = read_params(out / "params.json")
     assert params.textured and (params.reflectance.width, params.reflectance.height) == (80, 40)
+    # one decision rule: the evidence's, in params.json and report.md; no older cluster statistic
+    d = json.loads((out / "params.json").read_text())["diagnostics"]
+    assert d["texture_evidence"]["textured"] and d["texture_evidence"]["share_differing"] > 0.03, d
+    assert not {"uniform_evidence", "share_of_other_colours", "largest_colour_share"} & set(d)
+    report = (out / "report.md").read_text()
+    assert "Uniform or textured: textured by the evidence:" in report and "uniform by the evidence" not in report
     r = run_cli("render", out / "params.json", "--scene", scene, "--out", tmp_path / "d65.png", "--illuminant",
                 "D65", "--spp", 4)
     assert r.returncode == 0, r.stderr

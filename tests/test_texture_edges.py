@@ -157,6 +157,38 @@ def test_sharp_boundary_is_reconstructed_and_a_smooth_one_kept(tmp_path):
 
 
 @pytest.mark.slow
+def test_texture_size_given_is_written_with_edges_fitted_finer(tmp_path):
+    """``texture_size`` given (``--texture-size W H``): the texture written has that size, the edges are fitted on
+    the 2× finer raster and each accepted texel holds their area average. On the two-colour sharp capture, at the
+    classical size, the texels across the boundary (true mixture 5–95 %) are then closer to the truth's area
+    average per texel than the classical ones: mean |S − S_true| at most 0.6 of the classical texels' (measured
+    0.018 against 0.060, after one global scale; fitting the edges on the written raster itself, as before,
+    accepted 28 of 342 fitted texels and gave 0.056)."""
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.sensors import default_camera
+
+    cam = default_camera()
+    pattern, colours, softness = CASES["two-sharp"]
+    cap, scene, truth, info = _capture(tmp_path, pattern, colours, softness)
+    size = (160, 104)                                   # the classical size of this capture
+    est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], texture_size=size)
+    t, classical = est.params.reflectance, est.edges.base_texture
+    assert (t.width, t.height) == size == (classical.width, classical.height)
+    assert est.diagnostics["texture_size"] == list(size)
+    e = est.diagnostics["edge_reconstruction"]
+    assert e["factor"] == 2 and e["written_factor"] == 1 and e["accepted_texels"] > 0.5 * e["boundary_texels"], e
+    true_S, w = _truth_on(t, pattern, colours)
+    seen = t.seen > 0.9
+    mix = est.edges.accepted & (w.max(axis=-1) < 0.95) & seen
+    assert mix.sum() > 20, mix.sum()
+    err = []
+    for vals in (t.values, classical.values):
+        k = float(np.sum(vals[seen] * true_S[seen]) / np.sum(vals[seen] ** 2))
+        err.append(float(np.mean(np.abs(k * vals[mix] - true_S[mix]))))
+    assert err[0] <= 0.6 * err[1], err
+
+
+@pytest.mark.slow
 def test_estimate_command_writes_sharp_edges_by_default(tmp_path):
     """``reflectfit estimate --textured`` on the two-colour sharp capture writes the 2× finer texture with its
     edges (params.json's diagnostics and report.md say how many); ``--no-sharp-edges`` writes the classical

@@ -57,11 +57,9 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
 9. **materials** (optional, ``materials=K``) — the texture is regularised towards K reflectances and per-texel
    mixing weights, :mod:`.texture_materials`.
 
-**Uniform or textured** (``mode="auto"``): the object is called uniform when at least :data:`UNIFORM_SHARE` of
-the fitted pixels lie in colour clusters (step 3) whose body values differ from the largest cluster's by less
-than :data:`UNIFORM_LOG_DIFF` (RMS over bands of log x). This older cluster statistic is reported only; ``reflectfit
-estimate`` and ``batch`` decide before this pipeline runs, from the uniform fit's residual against the capture's own
-noise (:mod:`.texture_decision`, :mod:`.uniform_or_textured`).
+**Uniform or textured** is not decided here: this pipeline always estimates a texture. ``reflectfit estimate``
+and ``batch`` decide before it runs, from the uniform fit's residual against the capture's own noise
+(:mod:`.texture_decision`; in Python :func:`.uniform_or_textured.estimate_object` with ``kind="auto"``).
 
 10. **refinement** (optional, ``refine_texture=True``) — the texels on colour boundaries refined by
     differentiable rendering with the geometry held, accepted only when held-out pixels fit better,
@@ -83,7 +81,7 @@ from ..spectra import GRID_NM, Spectrum, luminance
 
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "texture_size_for", "BLOCK_PX", "AFFINE", "WEIGHTED",
            "Y_ITERATIONS", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2", "SPECTRAL_CENTRES",
-           "UNIFORM_SHARE", "UNIFORM_LOG_DIFF", "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
+           "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
 
 #: Side of the image blocks that group pixels for the geometric fit (pixels).
 BLOCK_PX = 8
@@ -109,12 +107,6 @@ ROBUST_CHI2 = 3.0
 OUTLIER_CHI2 = 22.5
 #: Colour centres at which the Wiener reflectance estimate is made.
 SPECTRAL_CENTRES = 48
-#: Share of the fitted pixels that must lie in colour clusters within :data:`UNIFORM_LOG_DIFF` of the largest
-#: one for the object to count as uniform.
-UNIFORM_SHARE = 0.97
-#: Colour clusters whose body band values differ from the largest cluster's by less than this (RMS over bands of
-#: the difference of log x, i.e. ≈ 5 %: about one to two CIEDE2000 units) count as the same colour.
-UNIFORM_LOG_DIFF = 0.05
 #: Texels per median pixel footprint along each of u and v (``--texture-size`` overrides). 2 places a sharp
 #: boundary better (renders of the four-colour sphere's estimate in the capture's view: 2.5 % → 1.5 % relative
 #: RMSE) but made the body colours of two of the seven benchmark cases worse (benchmarks/RESULTS_textures.md).
@@ -134,8 +126,6 @@ class TextureEstimate:
     ----------
     params : ModelParams
         α, β, γ, n, E(λ) and the :class:`~reflectfit.textures.ReflectanceTexture` (not yet written to a file).
-    uniform : bool
-        Whether the evidence says the object has one body colour (see the module docstring).
     gamma_rad, n : float
     y : array of shape (K,)
         Interface band values β ∫E c_k dλ.
@@ -167,7 +157,6 @@ class TextureEstimate:
     """
 
     params: object
-    uniform: bool
     gamma_rad: float
     n: float
     y: np.ndarray
@@ -650,9 +639,9 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
         SPEC §6); such pixels are never fitted.
     texture_size : (int, int), optional
         Texture width and height (texels); default :func:`texture_size_for`.
-    mode : {"auto", "textured"}
-        ``"auto"`` also decides whether the object is uniform (``TextureEstimate.uniform``); either way the
-        texture is estimated.
+    mode : {"textured"}, optional
+        Accepted for older callers; the only mode. Whether the object is uniform or textured is decided by
+        :func:`.uniform_or_textured.estimate_object` (``kind="auto"``, the command's default); ``"auto"`` is refused.
     progress : callable, optional
         ``progress(stage, fraction, message)`` as :class:`.estimate.Progress`.
     capture_names : list of str, optional
@@ -670,10 +659,12 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
     sharp_edges : bool, optional
         Reconstruct sharp colour boundaries below the texel size (:func:`.texture_edges.apply_edge_reconstruction`,
         after the refinement); default: yes unless ``materials`` is given (the materials' weights describe the
-        classical texels), with which it cannot be combined. With ``texture_size`` the edges are made on that
-        raster (factor 1), otherwise on one :data:`.texture_edges.EDGE_FACTOR` times finer.
+        classical texels), with which it cannot be combined. The edges are fitted on a raster
+        :data:`.texture_edges.EDGE_FACTOR` times finer; with ``texture_size`` (or when that raster would pass
+        :data:`MAX_TEXTURE_SIZE` a side) they are area-averaged onto the classical raster, so the size asked for is
+        the size written (:func:`.texture_edges.apply_edge_reconstruction`).
     edge_options : dict, optional
-        Keywords for :func:`.texture_edges.reconstruct_edges` (``factor``).
+        Keywords for :func:`.texture_edges.reconstruct_edges` (``factor``, ``keep_size``).
 
     Returns
     -------
@@ -681,6 +672,11 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
     """
     from .texture_materials import apply_materials, check_count
 
+    mode = kwargs.pop("mode", "textured")
+    if mode != "textured":
+        raise InputError(f"estimate_texture(mode={mode!r}): estimate_texture always estimates a texture; the uniform-"
+                         "or-textured decision is estimate_object(kind='auto') in reflectfit.pipeline."
+                         "uniform_or_textured (the command's default)")
     if sharp_edges is None:
         sharp_edges = materials is None
     if materials is not None:
@@ -719,7 +715,8 @@ def apply_texture_refinement(result, captures, camera, *, progress=None, **optio
         edges, result.edges = result.edges, None
         result.params.reflectance = edges.base_texture
         result = apply_texture_refinement(result, captures, camera, progress=progress, **options)
-        return apply_edge_reconstruction(result, captures, camera, progress=progress, factor=edges.factor)
+        return apply_edge_reconstruction(result, captures, camera, progress=progress, factor=edges.factor,
+                                         keep_size=edges.written_factor != edges.factor)
 
     def report(fraction, message):
         if progress:
@@ -740,7 +737,7 @@ def apply_texture_refinement(result, captures, camera, *, progress=None, **optio
 
 
 def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, valid=None, texture_size=None,
-                      mode="auto", progress=None, capture_names=None, illuminant_exclude=None):
+                      progress=None, capture_names=None, illuminant_exclude=None):
     """The body of :func:`estimate_texture` (numpy floating-point warnings silenced: logs of zero are floored)."""
     from ..forward import LoadedScene, load_scene
     from ..forward.scene import require_uv
@@ -879,14 +876,10 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     timings["geometric"] = time.perf_counter() - t0
     report("geometric", 1.0, f"γ = {gamma:.4g} rad")
 
-    # body colours per pixel and the uniform decision ---------------------------------------------------------
+    # body colours per pixel ---------------------------------------------------------------------------------
     t0 = time.perf_counter()
     report("spectra", 0.0, "texels")
     good = lit & (A > 0.02 * np.max(A))
-    share = np.bincount(labels[good], minlength=len(centres)) / max(good.sum(), 1)
-    dominant = int(np.argmax(share))
-    differs = np.sqrt(np.mean((centres - centres[dominant]) ** 2, axis=1)) > UNIFORM_LOG_DIFF
-    uniform = bool(float(share[differs].sum()) < 1.0 - UNIFORM_SHARE)
 
     # texels (steps 5, 6), alternating with y (step 6b) ----------------------------------------------------------
     size = tuple(int(s) for s in texture_size) if texture_size is not None else texture_size_for(geometry, rows)
@@ -956,9 +949,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
                       "over 400-700 nm); the texture holds S",
         "method": "textured: segment variable projection, dichromatic body colours, empirical-Bayes texels",
         "texture_size": [Wt, Ht], "texels_seen": int(seen_mask.sum()),
-        "colour_clusters": int(len(centres)), "largest_colour_share": float(share.max()),
-        "share_of_other_colours": float(share[differs].sum()),
-        "uniform_evidence": uniform,
+        "colour_clusters": int(len(centres)),
         "illuminant_determined": ill is not None, "illuminant_family": ill.family if ill else None,
         "band_values_y": [float(v) for v in y], "noise_model": {"a": noise[0], "b": noise[1]},
         "theta_q_span_deg": span, "highlight_pixels": int(hl.sum()),
@@ -975,7 +966,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     timings["total"] = time.perf_counter() - t_start
     report("spectra", 1.0, "done")
     diagnostics["y_iterations"] = [[float(v) for v in yy] for yy in y_log]
-    return TextureEstimate(params=params, uniform=uniform, gamma_rad=float(gamma), n=float(n), y=y,
+    return TextureEstimate(params=params, gamma_rad=float(gamma), n=float(n), y=y,
                            pixel_x=[xp[offsets[c]:offsets[c + 1]] for c in range(len(rows))],
                            pixel_labels=[labels[offsets[c]:offsets[c + 1]] for c in range(len(rows))],
                            colours=np.exp(centres), texel_x=texel_x.reshape(Ht, Wt, K), noise=noise, rows=rows,

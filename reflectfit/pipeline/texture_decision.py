@@ -94,6 +94,12 @@ class TextureEvidence:
                 "rule": {"window_px": WINDOW_PX, "chroma_log_diff": CHROMA_LOG_DIFF,
                          "level_log_diff": LEVEL_LOG_DIFF, "min_share": MIN_SHARE, "significance": SIGNIFICANCE}}
 
+    @classmethod
+    def from_json(cls, d):
+        """The evidence from its :meth:`to_json` form (params.json's ``diagnostics["texture_evidence"]``)."""
+        return cls(bool(d["textured"]), float(d["share_differing"]), int(d["windows"]), float(d["chroma_log_p97"]),
+                   float(d["level_log_p97"]), [float(v) for v in d["pixel_noise_log"]])
+
     def describe(self):
         """One line for the command's output and the report."""
         return (f"{100 * self.share:.1f} % of the lit surface differs from its dominant body colour (by > "

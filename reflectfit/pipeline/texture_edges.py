@@ -126,14 +126,18 @@ class EdgeResult:
     chi2: dict = field(default_factory=dict)
     width_median: float = math.nan
     accepted: np.ndarray = None
+    #: Fine texels per classical texel (along u and v) of the raster the edges were fitted on.
     factor: int = 1
+    #: Texels per classical texel of the texture written (``factor``, or 1 with ``keep_size``).
+    written_factor: int = 1
     seconds: float = 0.0
     #: The texture the edges were reconstructed on (the classical or the refined one, at the classical size).
     base_texture: object = None
 
     def summary(self):
         """A dict for params.json's diagnostics and the report."""
-        return {"factor": int(self.factor), "boundary_texels": int(self.boundary_texels),
+        return {"factor": int(self.factor), "written_factor": int(self.written_factor),
+                "boundary_texels": int(self.boundary_texels),
                 "fitted_texels": int(self.fitted_texels), "accepted_texels": int(self.accepted_texels),
                 "chi2": {k: float(v) for k, v in self.chi2.items()},
                 "width_median_texels": None if not np.isfinite(self.width_median) else float(self.width_median),
@@ -194,7 +198,7 @@ def _local_operator(Xf, Yf, origin, side):
     return out.reshape(P, side * side)
 
 
-def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None):
+def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=False, progress=None):
     """Sharp colour boundaries of a classical textured estimate reconstructed below the texel size (module
     docstring).
 
@@ -206,7 +210,12 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
         The captures it was estimated from (band values in the camera's band order).
     camera : reflectfit.sensors.Camera
     factor : int, optional
-        Fine texels per classical texel along u and v, 1 … 4 (default :func:`default_factor`).
+        Fine texels per classical texel along u and v of the raster the edges are fitted on, 1 … 4 (default
+        :func:`default_factor`, or :data:`EDGE_FACTOR` with ``keep_size``).
+    keep_size : bool
+        Write the texture at the classical size: each accepted texel holds the area average of its fitted fine
+        texels (the edge antialiased onto the classical raster; step 5), every other texel its classical value.
+        Otherwise the texture is ``factor`` times finer wherever an edge is accepted.
     progress : callable, optional
         ``progress(fraction, message)``.
 
@@ -227,8 +236,10 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
         raise InputError(f"the edge factor must be an integer from 1 to 4, got {factor!r}")
     if getattr(estimate.params, "textured", False) is False or estimate.texel_var is None:
         raise InputError("the edge reconstruction needs a textured estimate (a reflectance texture)")
-    f = default_factor(estimate.params.reflectance.width, estimate.params.reflectance.height) if f is None \
-        else int(f)
+    if f is None:
+        f = EDGE_FACTOR if keep_size else default_factor(estimate.params.reflectance.width,
+                                                         estimate.params.reflectance.height)
+    f = int(f)
     if len(captures) != len(estimate.geometry):
         raise InputError(f"{len(captures)} capture(s) for an estimate of {len(estimate.geometry)} capture(s)")
     tex0 = estimate.params.reflectance
@@ -283,7 +294,7 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
     tree = cKDTree(centre) if len(centre) else None
 
     values0 = np.asarray(tex0.values, np.float64)
-    out_values = _upsample(values0, f)
+    out_values = values0.copy() if keep_size else _upsample(values0, f)
     tx_fine = _upsample(np.where(valid[..., None], tx, 0.0), f).astype(np.float64)
     accepted = np.zeros((H, W), bool)
     widths, chi_cl_sum, chi_e_sum = [], 0.0, 0.0
@@ -344,13 +355,17 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
             chi_cl_sum += chi_c
             chi_e_sum += chi_e
             cov = edge_coverage(q_sub[own], np.array([theta]), np.array([d]), np.array([w]))[0]
-            block = S1[None, :] + cov[:, None] * (S2 - S1)[None, :]
-            out_values[f * by:f * by + f, f * bx:f * bx + f] = block.reshape(f, f, -1)
+            if keep_size:                              # the fine texels' area average: the texel's coverage
+                out_values[by, bx] = S1 + float(np.mean(cov)) * (S2 - S1)
+            else:
+                block = S1[None, :] + cov[:, None] * (S2 - S1)[None, :]
+                out_values[f * by:f * by + f, f * bx:f * bx + f] = block.reshape(f, f, -1)
         if progress:
             progress(min(1.0, (start + len(chunk)) / max(len(cand), 1)), f"edges {start + len(chunk)}/{len(cand)}")
 
+    written = 1 if keep_size else f
     if accepted.any():
-        seen_out = np.repeat(np.repeat(seen, f, axis=0), f, axis=1)
+        seen_out = np.repeat(np.repeat(seen, written, axis=0), written, axis=1)
         texture = ReflectanceTexture(tex0.wavelengths_nm, np.clip(out_values, 0.0, 1.0), seen_out,
                                      name="reflectance texture with reconstructed edges")
     else:
@@ -358,18 +373,22 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, progress=None)
     return EdgeResult(base_texture=tex0, texture=texture, boundary_texels=int(boundary.sum()), fitted_texels=int(fitted),
                       accepted_texels=int(accepted.sum()), chi2={"classical": chi_cl_sum, "edge": chi_e_sum},
                       width_median=float(np.median(widths)) if widths else math.nan, accepted=accepted, factor=f,
-                      seconds=time.perf_counter() - t_start)
+                      written_factor=written, seconds=time.perf_counter() - t_start)
 
 
 def apply_edge_reconstruction(result, captures, camera, *, progress=None, **options):
     """``result`` with the sharp boundaries of its texture reconstructed (:func:`reconstruct_edges`).
 
     When ``result`` already has reconstructed edges (``result.edges``), they are made again from the texture they
-    were made on (``result.edges.base_texture``). When its texture size was given (``estimate_texture``'s
-    ``texture_size``), the edges are made on that raster (factor 1) unless ``factor`` is given. ``params.reflectance`` becomes the new texture (unchanged when
-    no edge is accepted), ``result.edges`` the :class:`EdgeResult`; ``diagnostics["edge_reconstruction"]`` holds
-    its summary, ``diagnostics["texture_size"]`` and ``["texels_seen"]`` describe the texture written, and
-    ``timings["edges"]`` the time.
+    were made on (``result.edges.base_texture``). The edges are always fitted on a raster :data:`EDGE_FACTOR`
+    times finer than the classical one; the texture written is that raster, unless its size was given
+    (``estimate_texture``'s ``texture_size``: the size asked for is the size written) or the finer raster would
+    pass :data:`.texture.MAX_TEXTURE_SIZE` a side — then it keeps the classical size, each accepted texel the area
+    average of its fitted fine texels (``keep_size``; benchmarks/RESULTS_textures.md compares it with fitting the
+    edges on the written raster itself). ``factor`` and ``keep_size`` in ``options`` override this.
+    ``params.reflectance`` becomes the new texture (unchanged when no edge is accepted), ``result.edges`` the
+    :class:`EdgeResult`; ``diagnostics["edge_reconstruction"]`` holds its summary, ``diagnostics["texture_size"]``
+    and ``["texels_seen"]`` describe the texture written, and ``timings["edges"]`` the time.
     """
     def report(fraction, message):
         if progress:
@@ -377,8 +396,10 @@ def apply_edge_reconstruction(result, captures, camera, *, progress=None, **opti
 
     if result.edges is not None:
         result.params.reflectance = result.edges.base_texture
-    if "factor" not in options and result.diagnostics.get("texture_size_given"):
-        options["factor"] = 1                              # a texture size asked for is the size written
+    if "keep_size" not in options and "factor" not in options:
+        base = result.params.reflectance
+        if result.diagnostics.get("texture_size_given") or default_factor(base.width, base.height) < EDGE_FACTOR:
+            options["keep_size"] = True
     captures = [np.asarray(c, np.float64) for c in captures]
     edges = reconstruct_edges(result, captures, camera, progress=report, **options)
     result.params.reflectance = edges.texture

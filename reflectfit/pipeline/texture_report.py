@@ -197,9 +197,15 @@ def _report_md(result, quality, de_stats, files):
         lines.append(f"| {k} | {getattr(p, k):.6g} | {'—' if se is None or not math.isfinite(se) else f'{se:.3g}'} "
                      f"| {p.determined.get(k)} |")
     W, H = d["texture_size"]
+    evidence = d.get("texture_evidence", p.extra.get("diagnostics", {}).get("texture_evidence"))
+    if evidence is not None:
+        from .texture_decision import TextureEvidence
+
+        decision = f"Uniform or textured: textured by the evidence: {TextureEvidence.from_json(evidence).describe()}."
+    else:
+        decision = "Uniform or textured: a texture was asked for (--textured, or estimate_texture); the evidence was not tested."
     lines += ["", f"Reflectance texture: {W}×{H} texels (reflectance.exr), {d['texels_seen']} seen; "
-              f"{d['colour_clusters']} body-colour clusters ({100 * d['share_of_other_colours']:.1f} % of the fitted "
-              f"pixels differ from the largest one: {'uniform' if result.uniform else 'textured'} by the evidence).",
+              f"{d['colour_clusters']} body-colour clusters.", decision,
               f"Illuminant family: {d.get('illuminant_family')}. Highlight pixels: {d['highlight_pixels']}, "
               f"θQ span {d['theta_q_span_deg']:.1f}°.", "",
               "Re-render relative RMSE (fitted pixels): " + ", ".join(f"{q:.4f}" for q in quality) + ".",
@@ -214,8 +220,12 @@ def _report_md(result, quality, de_stats, files):
                   f"{e['accepted_texels']} of {e['boundary_texels']} boundary texels of the classical texture hold a "
                   f"reconstructed sharp edge (fitted: {e['fitted_texels']}; median ramp width "
                   + ("—" if e["width_median_texels"] is None else f"{e['width_median_texels']:.2f}")
-                  + f" classical texels); texture {e['factor']}× finer along u and v where any edge is accepted "
-                  "(docs/textures.md).", ""]
+                  + " classical texels); "
+                  + (f"texture {e['factor']}× finer along u and v where any edge is accepted"
+                     if e.get("written_factor", e["factor"]) == e["factor"] else
+                     f"fitted on a {e['factor']}× finer raster and area-averaged onto the classical texels (the size "
+                     "asked for, or the size limit)")
+                  + " (docs/textures.md).", ""]
     if result.warnings:
         lines += ["Warnings:", ""] + [f"- {w}" for w in result.warnings] + [""]
     lines += ["Files: " + ", ".join(files), ""]

@@ -137,7 +137,7 @@ def _texture(captures, scenes, camera, texture_size, materials, refine_texture, 
     try:
         tex = estimate_texture(captures, scenes, camera, saturation=options.get("saturation"),
                                mask=options.get("mask"), valid=options.get("valid"), texture_size=texture_size,
-                               progress=report, mode="textured", capture_names=options.get("capture_names"),
+                               progress=report, capture_names=options.get("capture_names"),
                                sharp_edges=False)
         if refine:
             tex = apply_texture_refinement(tex, captures, camera, progress=report, seed=options.get("seed", 1))
