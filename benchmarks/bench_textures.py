@@ -122,7 +122,8 @@ def _edges_variant(est, cap, cam, **options):
 
 #: ``--edge-variants``: the ways of writing the edges at a fixed texture size (the classical one).
 EDGE_VARIANTS = (("edges fitted on the written raster (factor 1)", {"factor": 1}),
-                 ("edges fitted 2x finer, area-averaged", {"factor": 2, "keep_size": True}))
+                 ("edges fitted 2x finer, area-averaged", {"factor": 2, "keep_size": True}),
+                 ("edges fitted 2x finer, least-squares bilinear", {"factor": 2, "keep_size": "lsq"}))
 
 
 def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False, refine=False, classical=False,
@@ -223,7 +224,7 @@ def main(argv=None):
     ap.add_argument("--edge-variants", action="store_true",
                     help="also print rows for the edges made from the same classical texture in each way of "
                          "keeping its size: fitted on that raster (factor 1), or fitted on a 2x finer one and "
-                         "area-averaged onto it; their time column is the edges alone")
+                         "area-averaged onto it, or least-squares projected onto its bilinear field; their time column is the edges alone")
     args = ap.parse_args(argv)
     import reflectfit  # noqa: F401
 

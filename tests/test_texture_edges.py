@@ -55,6 +55,56 @@ def test_local_operator_is_bilinear_interpolation():
     assert np.allclose(F.sum(axis=1), 1.0, atol=1e-12)
 
 
+def test_least_squares_antialias_against_a_dense_reference():
+    """_antialias_lsq: the accepted texels of a 10×8 raster (a column with a step in their fine blocks) equal the
+    dense least-squares solution built independently with scipy's linear interpolation (map_coordinates, order 1,
+    nearest at the borders) of unit images, over the same points (4×4 per texel of the accepted texels and their
+    8-neighbours); other texels are unchanged; and the bilinear field of the result is closer to the fine
+    raster's than that of the area averages (to 1e-9 and strictly)."""
+    from scipy.ndimage import binary_dilation, map_coordinates
+
+    from reflectfit.pipeline.texture_edges import _antialias_lsq, _upsample
+
+    rng = np.random.default_rng(3)
+    H, W, C, f, n = 8, 10, 2, 2, 4
+    values0 = rng.uniform(0.2, 0.8, (H, W, C))
+    accepted = np.zeros((H, W), bool)
+    accepted[2:6, 4] = True
+    blocks = {(y, x): np.where(np.arange(f)[None, :, None] < 1, 0.1, 0.9) * np.ones((f, f, C))
+              for y, x in zip(*np.nonzero(accepted))}
+    out = _antialias_lsq(values0, accepted, blocks, f, n=n)
+    assert np.array_equal(out[~accepted], values0[~accepted])
+    fine = _upsample(values0, f).astype(np.float64)
+    for (y, x), b in blocks.items():
+        fine[f * y:f * y + f, f * x:f * x + f] = b
+    region = binary_dilation(accepted, structure=np.ones((3, 3), bool))
+    o = (np.arange(n) + 0.5) / n - 0.5
+    ty, tx = np.nonzero(region)
+    Y = (ty[:, None, None] + o[None, :, None] + 0 * o[None, None, :]).ravel()
+    X = (tx[:, None, None] + 0 * o[None, :, None] + o[None, None, :]).ravel()
+
+    def field(img, X, Y):
+        return np.stack([map_coordinates(img[..., c], [Y, X], order=1, mode="nearest") for c in range(C)], -1)
+
+    target = field(fine, (X + 0.5) * f - 0.5, (Y + 0.5) * f - 0.5)
+    free = np.argwhere(accepted)
+    cols = []
+    for y, x in free:
+        unit = np.zeros((H, W, 1))
+        unit[y, x] = 1.0
+        cols.append(map_coordinates(unit[..., 0], [Y, X], order=1, mode="nearest"))
+    A = np.stack(cols, axis=1)
+    fixed = values0.copy()
+    fixed[accepted] = 0.0
+    ref, *_ = np.linalg.lstsq(A, target - field(fixed, X, Y), rcond=None)
+    assert np.allclose(out[accepted], ref, atol=1e-9), np.abs(out[accepted] - ref).max()
+    area = values0.copy()
+    for (y, x), b in blocks.items():
+        area[y, x] = b.mean(axis=(0, 1))
+    err = [float(np.sum((field(v, X, Y) - target) ** 2)) for v in (out, area)]
+    assert err[0] < err[1], err
+
+
 def test_bad_factor_is_an_input_error():
     from reflectfit.errors import InputError
     from reflectfit.pipeline.texture_edges import reconstruct_edges
@@ -159,11 +209,11 @@ def test_sharp_boundary_is_reconstructed_and_a_smooth_one_kept(tmp_path):
 @pytest.mark.slow
 def test_texture_size_given_is_written_with_edges_fitted_finer(tmp_path):
     """``texture_size`` given (``--texture-size W H``): the texture written has that size, the edges are fitted on
-    the 2× finer raster and each accepted texel holds their area average. On the two-colour sharp capture, at the
-    classical size, the texels across the boundary (true mixture 5–95 %) are then closer to the truth's area
-    average per texel than the classical ones: mean |S − S_true| at most 0.6 of the classical texels' (measured
-    0.018 against 0.060, after one global scale; fitting the edges on the written raster itself, as before,
-    accepted 28 of 342 fitted texels and gave 0.056)."""
+    the 2× finer raster and the accepted texels hold its least-squares bilinear approximation. On the two-colour
+    sharp capture, at the classical size, the texels across the boundary (true mixture 5–95 %) are then closer to
+    the truth's area average per texel than the classical ones: mean |S − S_true| at most 0.6 of the classical
+    texels' (measured 0.017 against 0.060, after one global scale; fitting the edges on the written raster
+    itself, as before, accepted 28 of 342 fitted texels and gave 0.056)."""
     from reflectfit.pipeline.texture import estimate_texture
     from reflectfit.sensors import default_camera
 

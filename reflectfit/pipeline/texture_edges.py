@@ -49,6 +49,12 @@ Steps
 5. **texture** — accepted boundary texels get S₁ + c_t (S₂ − S₁) on their own fine texels (from their own fit);
    every other fine texel is the classical texture sampled bilinearly at its centre (for EDGE_FACTOR = 1: the
    classical texel itself). ``seen`` is the classical texel's.
+5b. **a texture of the classical size** (``keep_size``: ``--texture-size`` given, or the finer raster would pass
+   :data:`.texture.MAX_TEXTURE_SIZE` a side) — the edges are still fitted on the finer raster; the accepted texels
+   of the classical raster then take the values whose bilinear field best approximates, in least squares over the
+   texels around them, the finer raster's bilinear field (a bilinear field cannot hold a step sharper than one
+   texel; the least-squares values overshoot slightly on either side of it, which area averages do not), every
+   other texel its classical value (benchmarks/RESULTS_textures.md, "Sharp edges at a fixed texture size").
 
 Limits: two colours per boundary texel (near a junction of three or more regions the straight two-colour edge fits
 worse than the classical texels and is not used); the boundary is straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
@@ -212,10 +218,12 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
     factor : int, optional
         Fine texels per classical texel along u and v of the raster the edges are fitted on, 1 … 4 (default
         :func:`default_factor`, or :data:`EDGE_FACTOR` with ``keep_size``).
-    keep_size : bool
-        Write the texture at the classical size: each accepted texel holds the area average of its fitted fine
-        texels (the edge antialiased onto the classical raster; step 5), every other texel its classical value.
-        Otherwise the texture is ``factor`` times finer wherever an edge is accepted.
+    keep_size : bool or {"lsq", "area"}
+        Write the texture at the classical size (True: ``"lsq"``): the edges are fitted on the finer raster as
+        always, and the accepted texels take the values whose bilinear field — what the renderer interpolates —
+        is the least-squares approximation of the finer raster's field (step 5b, :func:`_antialias_lsq`); with
+        ``"area"`` each accepted texel is instead the area average of its fitted fine texels. Every other texel
+        keeps its classical value. False: the texture is ``factor`` times finer wherever an edge is accepted.
     progress : callable, optional
         ``progress(fraction, message)``.
 
@@ -236,6 +244,9 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
         raise InputError(f"the edge factor must be an integer from 1 to 4, got {factor!r}")
     if getattr(estimate.params, "textured", False) is False or estimate.texel_var is None:
         raise InputError("the edge reconstruction needs a textured estimate (a reflectance texture)")
+    if keep_size not in (False, True, "lsq", "area"):
+        raise InputError(f"keep_size must be False, True, 'lsq' or 'area', got {keep_size!r}")
+    keep_size = "lsq" if keep_size is True else keep_size
     if f is None:
         f = EDGE_FACTOR if keep_size else default_factor(estimate.params.reflectance.width,
                                                          estimate.params.reflectance.height)
@@ -298,6 +309,7 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
     tx_fine = _upsample(np.where(valid[..., None], tx, 0.0), f).astype(np.float64)
     accepted = np.zeros((H, W), bool)
     widths, chi_cl_sum, chi_e_sum = [], 0.0, 0.0
+    blocks = {}
 
     margin = 1
     side = f * (2 * (R + margin) + 1)
@@ -355,14 +367,18 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
             chi_cl_sum += chi_c
             chi_e_sum += chi_e
             cov = edge_coverage(q_sub[own], np.array([theta]), np.array([d]), np.array([w]))[0]
+            block = S1[None, :] + cov[:, None] * (S2 - S1)[None, :]
             if keep_size:                              # the fine texels' area average: the texel's coverage
-                out_values[by, bx] = S1 + float(np.mean(cov)) * (S2 - S1)
+                out_values[by, bx] = block.mean(axis=0)
+                if keep_size == "lsq":                 # replaced by the least-squares values below
+                    blocks[(by, bx)] = block.reshape(f, f, -1)
             else:
-                block = S1[None, :] + cov[:, None] * (S2 - S1)[None, :]
                 out_values[f * by:f * by + f, f * bx:f * bx + f] = block.reshape(f, f, -1)
         if progress:
             progress(min(1.0, (start + len(chunk)) / max(len(cand), 1)), f"edges {start + len(chunk)}/{len(cand)}")
 
+    if keep_size == "lsq" and accepted.any():
+        out_values = _antialias_lsq(values0, accepted, blocks, f)
     written = 1 if keep_size else f
     if accepted.any():
         seen_out = np.repeat(np.repeat(seen, written, axis=0), written, axis=1)
@@ -383,9 +399,8 @@ def apply_edge_reconstruction(result, captures, camera, *, progress=None, **opti
     were made on (``result.edges.base_texture``). The edges are always fitted on a raster :data:`EDGE_FACTOR`
     times finer than the classical one; the texture written is that raster, unless its size was given
     (``estimate_texture``'s ``texture_size``: the size asked for is the size written) or the finer raster would
-    pass :data:`.texture.MAX_TEXTURE_SIZE` a side — then it keeps the classical size, each accepted texel the area
-    average of its fitted fine texels (``keep_size``; benchmarks/RESULTS_textures.md compares it with fitting the
-    edges on the written raster itself). ``factor`` and ``keep_size`` in ``options`` override this.
+    pass :data:`.texture.MAX_TEXTURE_SIZE` a side — then it keeps the classical size, the accepted texels the
+    least-squares bilinear approximation of the finer raster (``keep_size``, module docstring step 5b). ``factor`` and ``keep_size`` in ``options`` override this.
     ``params.reflectance`` becomes the new texture (unchanged when no edge is accepted), ``result.edges`` the
     :class:`EdgeResult`; ``diagnostics["edge_reconstruction"]`` holds its summary, ``diagnostics["texture_size"]``
     and ``["texels_seen"]`` describe the texture written, and ``timings["edges"]`` the time.
@@ -411,6 +426,63 @@ def apply_edge_reconstruction(result, captures, camera, *, progress=None, **opti
     result.timings["edges"] = edges.seconds
     result.timings["total"] = result.timings.get("total", 0.0) + edges.seconds
     return result
+
+
+def _bilinear_weights(X, Y, W, H):
+    """Indices (P, 4) into a W × H raster (flattened, row-major) and weights (P, 4) of bilinear interpolation at
+    texel coordinates X, Y (texel centres at integers; clamped at the borders)."""
+    x0, y0 = np.floor(X), np.floor(Y)
+    tx, ty = X - x0, Y - y0
+    x0, y0 = x0.astype(np.int64), y0.astype(np.int64)
+    idx, wt = [], []
+    for dx, wx in ((0, 1.0 - tx), (1, tx)):
+        for dy, wy in ((0, 1.0 - ty), (1, ty)):
+            idx.append(np.clip(y0 + dy, 0, H - 1) * W + np.clip(x0 + dx, 0, W - 1))
+            wt.append(wx * wy)
+    return np.stack(idx, axis=1), np.stack(wt, axis=1)
+
+
+def _antialias_lsq(values0, accepted, blocks, f, n=4):
+    """The classical raster whose accepted texels are chosen so that its bilinear field is the least-squares
+    approximation (over the texels around them, n × n points per texel) of the f× finer raster's bilinear field
+    (the accepted texels' fitted fine blocks, elsewhere the classical texels upsampled); other texels keep their
+    classical values."""
+    from scipy.ndimage import binary_dilation
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.linalg import splu
+
+    H, W, C = values0.shape
+    region = binary_dilation(accepted, structure=np.ones((3, 3), bool))
+    ty, tx = np.nonzero(region)
+    o = (np.arange(n) + 0.5) / n - 0.5
+    oy, ox = [a.ravel() for a in np.meshgrid(o, o, indexing="ij")]
+    X = (tx[:, None] + ox[None, :]).ravel()
+    Y = (ty[:, None] + oy[None, :]).ravel()
+    # target: the fine raster's bilinear field at the points
+    fidx, fw = _bilinear_weights((X + 0.5) * f - 0.5, (Y + 0.5) * f - 0.5, W * f, H * f)
+    fy, fx = np.divmod(fidx.ravel(), W * f)
+    up_idx, up_w = _bilinear_weights((fx + 0.5) / f - 0.5, (fy + 0.5) / f - 0.5, W, H)
+    flat = values0.reshape(-1, C)
+    fine_vals = np.einsum("pk,pkc->pc", up_w, flat[up_idx])
+    parent_y, parent_x = fy // f, fx // f
+    acc = accepted[parent_y, parent_x]
+    for j in np.flatnonzero(acc):
+        fine_vals[j] = blocks[(int(parent_y[j]), int(parent_x[j]))][fy[j] % f, fx[j] % f]
+    target = np.einsum("pk,pkc->pc", fw, fine_vals.reshape(len(X), 4, C))
+    # the classical raster's bilinear operator at the points, split into the free (accepted) and fixed texels
+    cidx, cw = _bilinear_weights(X, Y, W, H)
+    free = np.flatnonzero(accepted.ravel())
+    col = np.full(H * W, -1, np.int64)
+    col[free] = np.arange(free.size)
+    is_free = col[cidx] >= 0
+    fixed_part = np.einsum("pk,pkc->pc", np.where(is_free, 0.0, cw), flat[cidx])
+    rows = np.repeat(np.arange(len(X)), 4).reshape(len(X), 4)
+    B = csr_matrix((cw[is_free], (rows[is_free], col[cidx][is_free])), shape=(len(X), free.size))
+    normal = (B.T @ B).tocsc()
+    x = splu(normal).solve(np.asarray(B.T @ (target - fixed_part)))
+    out = values0.copy()
+    out.reshape(-1, C)[free] = x
+    return out
 
 
 def _upsample(values, f):
