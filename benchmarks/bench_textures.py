@@ -23,6 +23,11 @@ With ``--refine`` each case's classical estimate is also refined by differentiab
 (the classical one when the refinement rejected itself), with the number of texels refined, the held-out pixels'
 χ² per value on the check renders and the process's peak RSS so far.
 
+With ``--texture-size W H`` the estimates have that texture size (``estimate --texture-size``: the texture written
+has it, the edges fitted 2× finer and written as the least-squares approximation of that raster's bilinear field);
+``--edge-variants`` then also prints, from the same classical texture, the edges fitted on the written raster itself
+(factor 1) and the 2× fit area-averaged onto it.
+
 With ``--materials`` each case is also regularised towards K = its number of distinct colours (``estimate
 --materials K``, reflectfit.pipeline.texture_materials) and the same columns are printed for that texture, with
 its departure from the free texture (ΔE00 over the seen texels).

@@ -226,7 +226,7 @@ def test_texture_size_given_is_written_with_edges_fitted_finer(tmp_path):
     assert (t.width, t.height) == size == (classical.width, classical.height)
     assert est.diagnostics["texture_size"] == list(size)
     e = est.diagnostics["edge_reconstruction"]
-    assert e["factor"] == 2 and e["written_factor"] == 1 and e["accepted_texels"] > 0.5 * e["boundary_texels"], e
+    assert e["factor"] == 2 and e["written_factor"] == 1 and e["written_as"] == "lsq" and e["accepted_texels"] > 0.5 * e["boundary_texels"], e
     true_S, w = _truth_on(t, pattern, colours)
     seen = t.seen > 0.9
     mix = est.edges.accepted & (w.max(axis=-1) < 0.95) & seen

@@ -136,13 +136,16 @@ class EdgeResult:
     factor: int = 1
     #: Texels per classical texel of the texture written (``factor``, or 1 with ``keep_size``).
     written_factor: int = 1
+    #: How the texture written holds the edges: ``"fine"`` (the finer raster itself), ``"lsq"`` or ``"area"``
+    #: (the classical raster, ``keep_size``).
+    written_as: str = "fine"
     seconds: float = 0.0
     #: The texture the edges were reconstructed on (the classical or the refined one, at the classical size).
     base_texture: object = None
 
     def summary(self):
         """A dict for params.json's diagnostics and the report."""
-        return {"factor": int(self.factor), "written_factor": int(self.written_factor),
+        return {"factor": int(self.factor), "written_factor": int(self.written_factor), "written_as": self.written_as,
                 "boundary_texels": int(self.boundary_texels),
                 "fitted_texels": int(self.fitted_texels), "accepted_texels": int(self.accepted_texels),
                 "chi2": {k: float(v) for k, v in self.chi2.items()},
@@ -389,7 +392,7 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
     return EdgeResult(base_texture=tex0, texture=texture, boundary_texels=int(boundary.sum()), fitted_texels=int(fitted),
                       accepted_texels=int(accepted.sum()), chi2={"classical": chi_cl_sum, "edge": chi_e_sum},
                       width_median=float(np.median(widths)) if widths else math.nan, accepted=accepted, factor=f,
-                      written_factor=written, seconds=time.perf_counter() - t_start)
+                      written_factor=written, written_as=keep_size or "fine", seconds=time.perf_counter() - t_start)
 
 
 def apply_edge_reconstruction(result, captures, camera, *, progress=None, **options):
@@ -448,7 +451,7 @@ def _antialias_lsq(values0, accepted, blocks, f, n=4):
     (the accepted texels' fitted fine blocks, elsewhere the classical texels upsampled); other texels keep their
     classical values."""
     from scipy.ndimage import binary_dilation
-    from scipy.sparse import csr_matrix
+    from scipy.sparse import csr_matrix, diags
     from scipy.sparse.linalg import splu
 
     H, W, C = values0.shape
@@ -458,28 +461,29 @@ def _antialias_lsq(values0, accepted, blocks, f, n=4):
     oy, ox = [a.ravel() for a in np.meshgrid(o, o, indexing="ij")]
     X = (tx[:, None] + ox[None, :]).ravel()
     Y = (ty[:, None] + oy[None, :]).ravel()
-    # target: the fine raster's bilinear field at the points
+    P = len(X)
+    rows = np.repeat(np.arange(P), 4)
+    # the fine raster's bilinear operator at the points, on the fine texels it reaches (sparse: memory)
     fidx, fw = _bilinear_weights((X + 0.5) * f - 0.5, (Y + 0.5) * f - 0.5, W * f, H * f)
-    fy, fx = np.divmod(fidx.ravel(), W * f)
+    uniq, inv = np.unique(fidx.ravel(), return_inverse=True)
+    Bf = csr_matrix((fw.ravel(), (rows, inv.ravel())), shape=(P, uniq.size))
+    fy, fx = np.divmod(uniq, W * f)
     up_idx, up_w = _bilinear_weights((fx + 0.5) / f - 0.5, (fy + 0.5) / f - 0.5, W, H)
     flat = values0.reshape(-1, C)
-    fine_vals = np.einsum("pk,pkc->pc", up_w, flat[up_idx])
+    fine_vals = np.einsum("uk,ukc->uc", up_w, flat[up_idx])          # the classical texels upsampled
     parent_y, parent_x = fy // f, fx // f
-    acc = accepted[parent_y, parent_x]
-    for j in np.flatnonzero(acc):
+    for j in np.flatnonzero(accepted[parent_y, parent_x]):
         fine_vals[j] = blocks[(int(parent_y[j]), int(parent_x[j]))][fy[j] % f, fx[j] % f]
-    target = np.einsum("pk,pkc->pc", fw, fine_vals.reshape(len(X), 4, C))
     # the classical raster's bilinear operator at the points, split into the free (accepted) and fixed texels
     cidx, cw = _bilinear_weights(X, Y, W, H)
+    Bc = csr_matrix((cw.ravel(), (rows, cidx.ravel())), shape=(P, H * W)).tocsc()
     free = np.flatnonzero(accepted.ravel())
-    col = np.full(H * W, -1, np.int64)
-    col[free] = np.arange(free.size)
-    is_free = col[cidx] >= 0
-    fixed_part = np.einsum("pk,pkc->pc", np.where(is_free, 0.0, cw), flat[cidx])
-    rows = np.repeat(np.arange(len(X)), 4).reshape(len(X), 4)
-    B = csr_matrix((cw[is_free], (rows[is_free], col[cidx][is_free])), shape=(len(X), free.size))
-    normal = (B.T @ B).tocsc()
-    x = splu(normal).solve(np.asarray(B.T @ (target - fixed_part)))
+    fixed = np.ones(H * W)
+    fixed[free] = 0.0
+    B = Bc[:, free]
+    Bt = B.T.tocsr()
+    rhs = (Bt @ Bf) @ fine_vals - (Bt @ (Bc @ diags(fixed))) @ flat
+    x = splu((Bt @ B).tocsc()).solve(np.asarray(rhs))
     out = values0.copy()
     out.reshape(-1, C)[free] = x
     return out

@@ -223,8 +223,10 @@ def _report_md(result, quality, de_stats, files):
                   + " classical texels); "
                   + (f"texture {e['factor']}× finer along u and v where any edge is accepted"
                      if e.get("written_factor", e["factor"]) == e["factor"] else
-                     f"fitted on a {e['factor']}× finer raster and area-averaged onto the classical texels (the size "
-                     "asked for, or the size limit)")
+                     f"fitted on a {e['factor']}× finer raster and written on the classical texels (the size asked "
+                     "for, or the size limit) as "
+                     + ("the area averages of its texels" if e.get("written_as") == "area" else
+                        "the least-squares approximation of its bilinear field"))
                   + " (docs/textures.md).", ""]
     if result.warnings:
         lines += ["Warnings:", ""] + [f"- {w}" for w in result.warnings] + [""]
