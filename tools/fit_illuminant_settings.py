@@ -70,14 +70,18 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--lamps", type=int, default=20, help="measured held-in lamps (and half as many of each "
                     "synthetic kind)")
-    ap.add_argument("--stage", choices=("gp", "family"), default="gp",
+    ap.add_argument("--stage", choices=("gp", "family", "correction"), default="gp",
                     help="gp: the smooth candidate's and the correction's settings (default); family: the families' "
-                    "prior log-weights (settings.FAMILY_LOG_PRIOR), the GP settings as shipped")
+                    "prior log-weights (settings.FAMILY_LOG_PRIOR), the GP settings as shipped; correction: the "
+                    "correction's amplitude and length scale on a grid, criterion and guard as the family stage's")
     ap.add_argument("--daylights", type=int, default=0, help="also CIE daylights of random CCT (4000–10000 K) among "
                     "the held-in lamps")
     ap.add_argument("--guard", type=float, default=None, help="family stage: criterion the mean over lamp kinds, "
                     "refusing a change that raises any kind's mean or 90th percentile white ΔE00 by more than this "
                     "share (e.g. 0.05)")
+    ap.add_argument("--new-family", action="append", default=[], help="family stage: a family that starts absent "
+                    "(log-weight −inf), so that adding it must pass the criterion (and the guard)")
+    ap.add_argument("--workers", type=int, default=1, help="correction stage: processes")
     args = ap.parse_args()
     cams = []
     for path in ("scenes/cameras/default_six_band.csv", "scenes/cameras/alt_six_band.csv"):
@@ -90,7 +94,9 @@ def main():
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
 
     if args.stage == "family":
-        return family_stage(lamps, cams, guard=args.guard)
+        return family_stage(lamps, cams, guard=args.guard, new_families=tuple(args.new_family))
+    if args.stage == "correction":
+        return correction_stage(lamps, cams, guard=args.guard, workers=args.workers)
 
     seen = {}
 
@@ -153,7 +159,7 @@ def _kind(name, is_measured):
     return "measured" if is_measured else name.split()[0]
 
 
-def family_stage(lamps, cams, guard=None):
+def family_stage(lamps, cams, guard=None, new_families=()):
     """Coordinate search over the families' prior log-weights (two passes over the families), criterion the mean
     white-point ΔE00 of the held-in lamps; a weight changes only if that lowers the criterion by ≥ 1 %.  The
     candidates are fitted once with the weights at 0 (their evidence does not otherwise depend on them).
@@ -173,8 +179,10 @@ def family_stage(lamps, cams, guard=None):
         if cache:
             with open(cache, "wb") as fh:
                 pickle.dump(fits, fh)
-    families = ("led", "daylight", "planck", "library", "mixture", "smooth")
-    offsets = {f: 0.0 for f in families}
+    families = ("led", "multi_led", "daylight", "planck", "library", "mixture", "smooth")
+    offsets = {f: settings.FAMILY_LOG_PRIOR.get(f, 0.0) for f in families}
+    for f in new_families:                  # a family not shipped yet starts absent: adding it is a change
+        offsets[f] = -math.inf
     kinds = np.array([_kind(n, m) for n, _, m in lamps])
     groups = [("measured", [m for _, _, m in lamps]), ("synthetic", [not m for _, _, m in lamps])]
     groups += [(f"kind {k}", kinds == k) for k in sorted(set(kinds))]
@@ -200,7 +208,7 @@ def family_stage(lamps, cams, guard=None):
         for fam in families:
             current = _white_errors(fits, offsets)
             best = (offsets[fam], score(current), current)
-            for v in (-4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0):
+            for v in (-math.inf, -8.0, -6.0, -4.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 8.0):
                 d = _white_errors(fits, dict(offsets, **{fam: v}))
                 if score(d) < best[1] - 1e-9:
                     best = (v, score(d), d)
@@ -215,6 +223,62 @@ def family_stage(lamps, cams, guard=None):
         print(f"\n{label} held-in lamps: mean white ΔE00 {base[sel].mean():.3f} → {final[sel].mean():.3f}, 90th "
               f"{np.percentile(base[sel], 90):.3f} → {np.percentile(final[sel], 90):.3f}")
     print(f"\nchosen: FAMILY_LOG_PRIOR = {dict((k, v) for k, v in offsets.items() if v)}")
+
+
+def _one_lamp(task):
+    """White ΔE00, smoothed and plain angle of one held-in lamp's estimate under the given correction setting."""
+    (name, e, is_measured), cam, ca, cl = task
+    settings.CORRECTION_AMPLITUDE, settings.CORRECTION_LENGTH_NM = ca, cl
+    _candidate.gp_basis.cache_clear()
+    A = sc.band_matrix(cam)
+    if is_measured:     # itself and every candidate within 3° left out, as the benchmark does
+        exclude = tuple(k for k, v in measured_candidates().items() if sc.spectral_angle_deg(v, e) < 3.0)
+        est = estimate_illuminant(A @ e, cam, exclude=exclude, near_duplicate_deg=3.0, n_samples=0)
+    else:               # a synthetic lamp: the default hold-out (the test spectra)
+        est = estimate_illuminant(A @ e, cam, n_samples=0)
+    est = est.spectrum.values
+    return (sc.white_point_delta_e00(est, e), sc.smoothed_angle_deg(est, e), sc.spectral_angle_deg(est, e))
+
+
+def correction_stage(lamps, cams, guard=None, workers=1):
+    """Grid search over the correction's amplitude and length scale (the families' weights as shipped).
+
+    Criterion: the mean over lamp kinds of each kind's mean white-point ΔE00; with ``guard``, a setting that raises
+    any kind's mean or 90th percentile by more than ``guard`` (relative) above the shipped setting's is refused,
+    and a setting replaces the shipped one only if it lowers the criterion by ≥ 1 %."""
+    kinds = np.array([_kind(n, m) for n, _, m in lamps])
+    grid = [(settings.CORRECTION_AMPLITUDE, settings.CORRECTION_LENGTH_NM)]
+    grid += [p for p in itertools.product((0.2, 0.4, 0.8), (60.0, 100.0, 150.0, 250.0)) if p != grid[0]]
+    if workers > 1:
+        from multiprocessing import Pool
+
+        pool = Pool(workers)
+        pmap = lambda f, t: pool.map(f, t, chunksize=2)  # noqa: E731
+    else:
+        pmap = lambda f, t: [f(x) for x in t]  # noqa: E731
+    print("\n| correction amplitude | correction length nm | criterion | "
+          + " | ".join(f"{k} mean / 90th" for k in sorted(set(kinds))) + " | median angle ° (smooth kinds) |")
+    print("|---:|---:|---:|" + "---|" * len(set(kinds)) + "---:|")
+    results = {}
+    for ca, cl in grid:
+        rows = np.array(pmap(_one_lamp, [(lamp, cams[i % len(cams)][0], ca, cl) for i, lamp in enumerate(lamps)]))
+        d = rows[:, 0]
+        per = {k: (d[kinds == k].mean(), np.percentile(d[kinds == k], 90)) for k in sorted(set(kinds))}
+        crit = float(np.mean([v[0] for v in per.values()]))
+        results[(ca, cl)] = (crit, per)
+        smooth = np.isin(kinds, ("smooth", "daylight"))
+        print(f"| {ca} | {cl:g} | {crit:.3f} | " + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in per.values())
+              + f" | {np.median(rows[smooth, 2]):.2f} |", flush=True)
+    shipped = grid[0]
+    crit0, per0 = results[shipped]
+    ok = {p: r for p, r in results.items()
+          if guard is None or all(r[1][k][0] <= (1 + guard) * per0[k][0] and r[1][k][1] <= (1 + guard) * per0[k][1]
+                                  for k in per0)}
+    best = min(ok, key=lambda p: ok[p][0])
+    if ok[best][0] > 0.99 * crit0:
+        best = shipped
+    print(f"\nchosen: CORRECTION_AMPLITUDE = {best[0]}, CORRECTION_LENGTH_NM = {best[1]:g} "
+          f"(criterion {results[best][0]:.3f}; shipped {crit0:.3f})")
 
 
 if __name__ == "__main__":
