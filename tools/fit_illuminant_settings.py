@@ -179,7 +179,7 @@ def family_stage(lamps, cams, guard=None, new_families=()):
         if cache:
             with open(cache, "wb") as fh:
                 pickle.dump(fits, fh)
-    families = ("led", "multi_led", "daylight", "planck", "library", "mixture", "smooth")
+    families = tuple(dict.fromkeys(f for _, fam, _, _ in fits for f in fam))   # as registered, in order
     offsets = {f: settings.FAMILY_LOG_PRIOR.get(f, 0.0) for f in families}
     for f in new_families:                  # a family not shipped yet starts absent: adding it is a change
         offsets[f] = -math.inf

@@ -40,7 +40,7 @@ import numpy as np
 from ...errors import InputError
 from ...spectra import GRID_NM, Spectrum
 from ..common import band_matrix, band_sigma, check_band_values, posterior_interval
-from . import daylight, led, library, multi_led, planck, settings, smooth
+from . import daylight, led, library, planck, settings, smooth
 from .library import HELD_OUT_TEST_SPECTRA, NEAR_DUPLICATE_DEG, measured_candidates
 
 __all__ = ["IlluminantEstimate", "estimate_illuminant", "fixed_illuminant", "illuminant_refinement_basis",
@@ -52,7 +52,6 @@ ILLUMINANT_METHODS = {
     "planck": planck.candidates,
     "daylight": daylight.candidates,
     "led": led.candidates,
-    "multi_led": multi_led.candidates,
     "library": library.candidates,
     "smooth": smooth.candidates,
 }
