@@ -17,15 +17,8 @@ it.  Grid: the number of neighbours in the local statistics (``wiener.NEIGHBOURS
 estimate) and the ridge added to the local covariance (``wiener._RIDGE``), by coordinate search (the count at the
 shipped ridge first).
 
-``--stage point``: the point estimate when the illuminant's posterior draws are carried in
-(``reflectance.POINT_ESTIMATE``: S under the illuminant's point estimate, or the average of S over the
-illuminant's draws), same held-in data and criterion, the lamps estimated with their posterior draws; the
-alternative must beat the shipped one by ≥ 1 % of the criterion.
-
-Usage: ``PYTHONPATH=. python tools/fit_reflectance_settings.py [--stage point]``
+Usage: ``PYTHONPATH=. python tools/fit_reflectance_settings.py``
 """
-
-import argparse
 
 import os
 import sys
@@ -68,59 +61,9 @@ def held_in_reflectances():
             ("synthetic", smooth_reflectances(100, SEED), basis)]
 
 
-def point_stage(cams, lamps, sets):
-    """Compare the point estimates of ``reflectance.POINT_ESTIMATE`` on the held-in cases."""
-    from reflectfit.spectral import reflectance
-
-    ests = {}
-    for ci, cam in enumerate(cams):
-        A = sc.band_matrix(cam)
-        for name, e in lamps.items():
-            ests[(ci, name)] = estimate_illuminant(A @ e, cam)
-    d65, a_ill = named_illuminant("D65"), named_illuminant("A")
-    print("| point estimate | mean ΔE00 D65 (criterion) | 90th ΔE00 D65 | mean ΔE00 A | median RMSE | 90th RMSE "
-          "| mean ΔE00 D65 per lamp |")
-    print("|---|---:|---:|---:|---:|---:|---|")
-    shipped = reflectance.POINT_ESTIMATE
-    scores = {}
-    for option in ("plugin", "posterior_mean"):
-        reflectance.POINT_ESTIMATE = option
-        de, da, rm, per = [], [], [], {n: [] for n in lamps}
-        i = 0
-        for _, spectra, basis in sets:
-            for S in spectra:
-                ci = i % len(cams)
-                name = list(lamps)[(i // len(cams)) % len(lamps)]
-                i += 1
-                cam = cams[ci]
-                b = sc.band_matrix(cam) @ (lamps[name] * S)
-                ill = ests[(ci, name)]
-                v = estimate_reflectance(b, ill.spectrum, cam, basis=basis, illuminant_samples=ill.samples,
-                                         n_samples=0, seed=i).spectrum.values
-                de.append(sc.body_colour_delta_e00(v, S, d65))
-                da.append(sc.body_colour_delta_e00(v, S, a_ill))
-                rm.append(sc.shape_rmse(v, S))
-                per[name].append(de[-1])
-        scores[option] = float(np.mean(de))
-        print(f"| {option} | {np.mean(de):.3f} | {np.percentile(de, 90):.3f} | {np.mean(da):.3f} "
-              f"| {np.median(rm):.4f} | {np.percentile(rm, 90):.4f} | "
-              + ", ".join(f"{n} {np.mean(v):.3f}" for n, v in per.items()) + " |", flush=True)
-    reflectance.POINT_ESTIMATE = shipped
-    best = min(scores, key=scores.get)
-    chosen = best if scores[best] < 0.99 * scores[shipped] else shipped
-    print(f"\nchosen: POINT_ESTIMATE = {chosen!r} (shipped {shipped!r}; an option must beat the shipped one by ≥ 1 %)")
-
-
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--stage", choices=("wiener", "point"), default="wiener",
-                    help="wiener: the local statistics' neighbour count and ridge (default); point: the point "
-                    "estimate under the illuminant's posterior")
-    args = ap.parse_args()
     cams = [load_camera(p) for p in ("scenes/cameras/default_six_band.csv", "scenes/cameras/alt_six_band.csv")]
     lamps = held_in_lamps()
-    if args.stage == "point":
-        return point_stage(cams, lamps, held_in_reflectances())
     ests = {}
     for ci, cam in enumerate(cams):
         A = sc.band_matrix(cam)

@@ -42,14 +42,6 @@ DEFAULT_NOISE = 0.005
 #: Draws of S kept on an estimate (spread over the illuminant's draws).
 N_SAMPLES = 200
 
-#: Illuminant draws over which S is estimated (the point estimate's average and the draws' groups).
-N_ILLUMINANT_DRAWS = 40
-
-#: The point estimate when the illuminant's posterior draws are given: ``"plugin"`` — S under the illuminant's
-#: point estimate; ``"posterior_mean"`` — the average over the illuminant's draws of S under each draw (the
-#: posterior mean of S, integrating over E).
-POINT_ESTIMATE = "plugin"
-
 #: name -> function ``(b, sigma_b, G, basis) -> (S, cov, level)``.
 REFLECTANCE_METHODS = {
     "wiener_local": wiener.local_posterior,
@@ -152,14 +144,6 @@ def estimate_reflectance(band_values, illuminant, camera, *, noise=None, basis=N
 
     G = A * E[None, :]
     S, cov, _ = fn(b, sigma_b, G, basis)
-    rng = np.random.default_rng(seed)
-    Es = None if illuminant_samples is None or len(illuminant_samples) == 0 else \
-        np.asarray(illuminant_samples, float)
-    if Es is not None:
-        pick = rng.choice(len(Es), min(len(Es), N_ILLUMINANT_DRAWS), replace=False)
-        if POINT_ESTIMATE == "posterior_mean":
-            S = np.mean([np.clip(fn(b, sigma_b, A * np.maximum(Es[j], 0.0)[None, :], basis)[0], 0.0, 1.0)
-                         for j in pick], axis=0)
     S = np.clip(S, 0.0, 1.0)
     peak = S[VISIBLE].max()
     if peak <= 0:
@@ -173,11 +157,14 @@ def estimate_reflectance(band_values, illuminant, camera, *, noise=None, basis=N
 
     samples = None
     if n_samples > 0:
+        rng = np.random.default_rng(seed)
         draws = []
-        if Es is None:
+        if illuminant_samples is None or len(illuminant_samples) == 0:
             groups = [(G, int(n_samples), S / norm, cov)]
         else:
-            n_e = len(pick)
+            Es = np.asarray(illuminant_samples, float)
+            n_e = min(len(Es), 40)
+            pick = rng.choice(len(Es), n_e, replace=False)
             per = np.full(n_e, n_samples // n_e)
             per[: n_samples - per.sum()] += 1
             groups = []
