@@ -10,6 +10,13 @@ Subsets and bounds (noise-free band values, default camera unless stated):
   the truth lies within two half-widths of the 68 % interval at ≥ 80 % of 400–700 nm in at least 70 % of the
   lamps (the benchmark's full-set figure is in benchmarks/RESULTS_generalisation.md), with a median relative
   half-width ≤ 0.3 (not uselessly wide);
+* reflectance calibration: on 12 held-in TM-30 samples (prior without TM-30) and 12 synthetic reflectances of
+  the training seed 1000, under a 3000 K Planckian and daylight 5500 K estimated with their draws, the truth lies
+  within two half-widths at ≥ 80 % of 400–700 nm in at least 70 % of the cases (the held-in sets of
+  tools/fit_reflectance_settings.py --stage interval give 84–86 %; 70 % is two binomial standard errors,
+  √(0.85·0.15/24) ≈ 0.07, below that), at least 10 points more than the uncalibrated draws (which give about
+  50 % on such spectra), with a median relative half-width ≤ 0.1 (about twice the held-in median: not uselessly
+  wide); the estimate itself is identical with the calibration switched off;
 * regression of benchmark numbers (synthetic smooth lamps, 16, seed 3): median angle ≤ 0.5°, 90th percentile
   white ΔE00 ≤ 0.5, and at most one lamp worse than the minimum-curvature baseline's white point by > 0.3.
 """
@@ -24,12 +31,14 @@ from reflectfit.sensors import default_camera, load_camera
 from reflectfit.spectra import GRID_NM, Spectrum, named_illuminant
 from reflectfit.spectral import common as sc
 from reflectfit.spectral.illuminant import ILLUMINANT_METHODS, estimate_illuminant, fixed_illuminant
+from reflectfit.spectral.illuminant.daylight import daylight_spectrum
 from reflectfit.spectral.illuminant.planck import planck_spectrum
 from reflectfit.spectral.illuminant.smooth import minimum_curvature
-from reflectfit.spectral.reflectance import estimate_reflectance, held_out_test_reflectances
+from reflectfit.spectral.reflectance import (estimate_reflectance, held_out_test_reflectances,
+                                             load_reflectance_basis)
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
-from synthetic_spectra import phosphor_leds, smooth_lamps  # noqa: E402
+from synthetic_spectra import phosphor_leds, smooth_lamps, smooth_reflectances  # noqa: E402
 
 CHI2_99_6 = 16.81
 
@@ -125,6 +134,40 @@ def test_reflectance_intervals_carry_the_illuminant_uncertainty(camera, A):
         wide_known.append(np.mean(khi - klo))
     assert np.mean(np.array(cov) >= 0.8) >= 0.7
     assert np.median(wide_post) >= np.median(wide_known)      # E's uncertainty widens S's interval
+
+
+def test_reflectance_intervals_are_calibrated_held_in(camera, A):
+    """Held-in spectra unlike the training set (TM-30 with its set left out, synthetic humps and edges): the
+    calibrated draws cover the truth; the uncalibrated Wiener posterior does not; the estimate is unchanged."""
+    basis = load_reflectance_basis()
+    rng = np.random.default_rng(1000)
+    R = basis.spectra()
+    tm = np.clip(R[rng.choice(np.flatnonzero(basis.source == 1), 100, replace=False)[:12]], 0.0, 1.0)
+    cases = [(S, basis.without_source("TM-30")) for S in tm] + [(S, basis) for S in smooth_reflectances(12, 1000)]
+    lamps = [planck_spectrum(3000.0), daylight_spectrum(5500.0)]
+    ests = [estimate_illuminant(A @ E, camera) for E in lamps]
+    cov = {True: [], False: []}
+    width = {True: [], False: []}
+    for i, (S, bas) in enumerate(cases):
+        E, ill = lamps[i % 2], ests[i % 2]
+        b = A @ (E * S)
+        runs = {cal: estimate_reflectance(b, ill.spectrum, camera, basis=bas, illuminant_samples=ill.samples,
+                                          seed=i, calibrated=cal) for cal in (True, False)}
+        on, off = runs[True], runs[False]
+        assert np.array_equal(on.spectrum.values, off.spectrum.values)
+        assert on.scale == off.scale and on.residual == off.residual
+        assert np.array_equal(on.coefficients, off.coefficients)
+        for cal, est in runs.items():
+            v = est.spectrum.values
+            lo, hi = est.interval()
+            assert np.all(lo >= 0) and np.all(hi <= 1)
+            c, w = _coverage(S * sc.best_scale(S, v), v, lo, hi)
+            cov[cal].append(c >= 0.8)
+            width[cal].append(w)
+    assert np.mean(cov[True]) >= 0.7
+    assert np.mean(cov[True]) >= np.mean(cov[False]) + 0.1
+    assert np.median(width[True]) <= 0.1
+    assert np.median(width[True]) >= np.median(width[False])
 
 
 def test_benchmark_subset_smooth_lamps(camera, A):

@@ -5,7 +5,9 @@ error in E is an error in S.  :func:`estimate_reflectance` returns the MAP refle
 estimate and a posterior sample of S that integrates over the illuminant's posterior: for each posterior draw
 of E (:attr:`reflectfit.spectral.illuminant.IlluminantEstimate.samples`) the Gaussian posterior of S given
 that E and the band noise is computed, and S is drawn from it and clipped to 0..1.  The 68 % interval is taken
-from those draws.
+from those draws.  The draws are calibrated (:data:`INTERVAL_INFLATION`, :data:`INTERVAL_ADAPTIVE`): each
+posterior covariance is widened where the local prior does not explain the band values; the estimate itself is
+not changed by it.
 
 Methods (the registry :data:`REFLECTANCE_METHODS`):
 
@@ -34,7 +36,7 @@ from .data import BASIS_PATH, ReflectanceBasis, held_out_test_reflectances, load
 
 __all__ = ["ReflectanceEstimate", "estimate_reflectance", "REFLECTANCE_METHODS", "DEFAULT_NOISE",
            "ReflectanceBasis", "load_reflectance_basis", "held_out_test_reflectances", "BASIS_PATH",
-           "N_SAMPLES"]
+           "N_SAMPLES", "INTERVAL_INFLATION", "INTERVAL_ADAPTIVE"]
 
 #: Relative band-value noise assumed when ``noise`` is not given (dimensionless).
 DEFAULT_NOISE = 0.005
@@ -42,7 +44,20 @@ DEFAULT_NOISE = 0.005
 #: Draws of S kept on an estimate (spread over the illuminant's draws).
 N_SAMPLES = 200
 
-#: name -> function ``(b, sigma_b, G, basis) -> (S, cov, level)``.
+#: Calibration of the posterior draws of S (not of the estimate): each posterior covariance is multiplied by
+#: ``INTERVAL_INFLATION² · max(1, s²)`` (the second factor only with :data:`INTERVAL_ADAPTIVE`), s² being the
+#: variance factor of the local prior's innovation (:func:`.wiener.local_posterior`): ≈ 1 when the nearest
+#: training spectra explain the band values, large when they do not.  Chosen by
+#: ``tools/fit_reflectance_settings.py --stage interval`` (held-in Munsell / TM-30 samples with their set left
+#: out, synthetic spectra of the training seed, held-in estimated lamps, noise-free and 2 %): the smallest factor
+#: with ≥ 80 % of held-in cases at coverage ≥ 0.8 in every held-in set and noise level (grid ≥ 1: never narrower
+#: than the Wiener posterior), then the smaller median half-width: the adaptive rule at 1 (TM-30 49 → 86 %,
+#: synthetic 74 → 84 % of cases, noise-free; a global factor needs 2 and is wider); the table is in
+#: benchmarks/RESULTS_generalisation.md, "Settings: reflectance interval calibration".
+INTERVAL_INFLATION = 1.0
+INTERVAL_ADAPTIVE = True
+
+#: name -> function ``(b, sigma_b, G, basis) -> (S, cov, level, s2)``.
 REFLECTANCE_METHODS = {
     "wiener_local": wiener.local_posterior,
     "wiener_global": lambda b, sb, G, basis, **kw: wiener.local_posterior(
@@ -79,6 +94,13 @@ class ReflectanceEstimate:
         return posterior_interval(self.samples, self.spectrum(GRID_NM), level)
 
 
+def _inflation(s2, calibrated):
+    """Factor on a posterior covariance of S (:data:`INTERVAL_INFLATION`, :data:`INTERVAL_ADAPTIVE`)."""
+    if not calibrated:
+        return 1.0
+    return INTERVAL_INFLATION ** 2 * (max(1.0, s2) if INTERVAL_ADAPTIVE else 1.0)
+
+
 def _check(b, camera):
     b = np.asarray(b, dtype=float)
     if b.ndim != 1 or b.size != camera.num_bands:
@@ -92,7 +114,7 @@ def _check(b, camera):
 
 
 def estimate_reflectance(band_values, illuminant, camera, *, noise=None, basis=None, method="wiener_local",
-                         illuminant_samples=None, n_samples=N_SAMPLES, seed=0):
+                         illuminant_samples=None, n_samples=N_SAMPLES, seed=0, calibrated=True):
     """Estimate a surface reflectance from its band values under an illuminant.
 
     Parameters
@@ -117,6 +139,9 @@ def estimate_reflectance(band_values, illuminant, camera, *, noise=None, basis=N
         Number of draws of S (0: none).
     seed : int
         Seed of the draws.
+    calibrated : bool
+        Widen the draws' covariance by the calibration (:data:`INTERVAL_INFLATION`, :data:`INTERVAL_ADAPTIVE`);
+        ``False``: the plain Wiener posterior.  The estimate ``spectrum`` does not depend on it.
 
     Returns
     -------
@@ -143,7 +168,7 @@ def estimate_reflectance(band_values, illuminant, camera, *, noise=None, basis=N
     A = band_matrix(camera)
 
     G = A * E[None, :]
-    S, cov, _ = fn(b, sigma_b, G, basis)
+    S, cov, _, s2 = fn(b, sigma_b, G, basis)
     S = np.clip(S, 0.0, 1.0)
     peak = S[VISIBLE].max()
     if peak <= 0:
@@ -160,7 +185,7 @@ def estimate_reflectance(band_values, illuminant, camera, *, noise=None, basis=N
         rng = np.random.default_rng(seed)
         draws = []
         if illuminant_samples is None or len(illuminant_samples) == 0:
-            groups = [(G, int(n_samples), S / norm, cov)]
+            groups = [(int(n_samples), S / norm, cov, s2)]
         else:
             Es = np.asarray(illuminant_samples, float)
             n_e = min(len(Es), 40)
@@ -170,13 +195,13 @@ def estimate_reflectance(band_values, illuminant, camera, *, noise=None, basis=N
             groups = []
             for j, n in zip(pick, per):
                 Gj = A * np.maximum(Es[j], 0.0)[None, :]
-                Sj, cj, _ = fn(b, sigma_b, Gj, basis, bounded=False)
-                groups.append((Gj, int(n), Sj, cj))
-        for _, n, mean, c in groups:
+                Sj, cj, _, s2j = fn(b, sigma_b, Gj, basis, bounded=False)
+                groups.append((int(n), Sj, cj, s2j))
+        for n, mean, c, s2j in groups:
             if n <= 0:
                 continue
             w, V = np.linalg.eigh(c)
-            L = V * np.sqrt(np.maximum(w, 0.0))
+            L = V * np.sqrt(np.maximum(w, 0.0) * _inflation(s2j, calibrated))
             draws.append(np.clip((mean + rng.standard_normal((n, mean.size)) @ L.T) * norm, 0.0, 1.0))
         samples = np.concatenate(draws)
     return ReflectanceEstimate(Spectrum(GRID_NM, S, name="estimated reflectance"), t, basis.project(S),

@@ -12,6 +12,11 @@ The body component gives ``b_k = t · ∫ E(λ) S(λ) c_k(λ) dλ`` with an unkn
    ``μ + C Gᵀ (G C Gᵀ + N)⁻¹ (y − G μ)`` and covariance ``C − C Gᵀ (G C Gᵀ + N)⁻¹ G C``; if the mean leaves 0..1
    by more than 0.01 the same objective, plus a second-difference smoothness term, is solved with the bounds
    0 ≤ S ≤ 1 (``scipy.optimize.lsq_linear``).
+4. The innovation ``r = y − G μ`` has, under that prior, the covariance ``M = G C Gᵀ + N``; its normalised
+   square ``s² = rᵀ M⁻¹ r / K`` is the maximum-likelihood factor of a common scale of C and N (the a-posteriori
+   variance factor of least squares).  s² ≫ 1 says that even the nearest training spectra do not explain b:
+   the local prior is too narrow for this surface.  It is returned for the calibration of the posterior draws
+   (:data:`reflectfit.spectral.reflectance.INTERVAL_INFLATION`); it does not change the estimate.
 
 Defines :func:`local_posterior`, :data:`NEIGHBOURS`.
 
@@ -57,8 +62,9 @@ def local_posterior(b, sigma_b, G, basis, *, neighbours=None, bounded=True):
 
     Returns
     -------
-    (S, cov, level): the MAP reflectance (W,), the posterior covariance (W, W) (reflectance²) and the scale
-    ``level`` (band units per unit reflectance under G) that relates them to ``b``.
+    (S, cov, level, s2): the MAP reflectance (W,), the posterior covariance (W, W) (reflectance²), the scale
+    ``level`` (band units per unit reflectance under G) that relates them to ``b``, and the variance factor
+    ``s2 = rᵀ M⁻¹ r / K`` of the innovation (dimensionless, ≈ 1 when the local prior explains b).
     """
     from scipy.optimize import lsq_linear
 
@@ -84,8 +90,10 @@ def local_posterior(b, sigma_b, G, basis, *, neighbours=None, bounded=True):
     CGt = C @ G.T
     M = G @ CGt + np.diag(sd ** 2)
     gain = np.linalg.solve(M, CGt.T).T                    # C Gᵀ M⁻¹
-    S = mu + gain @ (y - G @ mu)
+    innovation = y - G @ mu
+    S = mu + gain @ innovation
     cov = C - gain @ CGt.T
+    s2 = float(innovation @ np.linalg.solve(M, innovation)) / y.size
     if bounded and (S.min() < -_BOUND_TOL or S.max() > 1.0 + _BOUND_TOL):
         evals, evecs = np.linalg.eigh(C)
         Ci_half = (evecs / np.sqrt(np.maximum(evals, _RIDGE))).T
@@ -93,4 +101,4 @@ def local_posterior(b, sigma_b, G, basis, *, neighbours=None, bounded=True):
         Mls = np.vstack([G / sd[:, None], Ci_half, D])
         rhs = np.concatenate([y / sd, Ci_half @ mu, np.zeros(D.shape[0])])
         S = lsq_linear(Mls, rhs, bounds=(0.0, 1.0), method="bvls").x
-    return S, 0.5 * (cov + cov.T), level
+    return S, 0.5 * (cov + cov.T), level, s2
