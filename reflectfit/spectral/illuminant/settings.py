@@ -9,6 +9,7 @@ cameras, over a grid).  Its output is recorded in ``benchmarks/RESULTS_generalis
 """
 
 __all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "CORRECTION_AMPLITUDE", "CORRECTION_LENGTH_NM",
+           "SMOOTH_SOURCE_CORRECTION_AMPLITUDE", "SMOOTH_SOURCE_CORRECTION_LENGTH_NM",
            "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM", "PHOSPHOR_COMPONENTS",
            "FAMILY_LOG_PRIOR"]
 
@@ -21,6 +22,11 @@ SMOOTH_LENGTH_NM = 120.0
 #: candidate carries (f in natural-log units; length scale in nm).
 CORRECTION_AMPLITUDE = 0.4
 CORRECTION_LENGTH_NM = 60.0
+
+#: The same correction for the Planckian and daylight candidates (smooth sources: a real filament's or sky's
+#: departure from the model is smooth); the values above serve the LED and measured candidates.
+SMOOTH_SOURCE_CORRECTION_AMPLITUDE = 0.4
+SMOOTH_SOURCE_CORRECTION_LENGTH_NM = 60.0
 
 #: Measured spectra given a full (Laplace) fit: the best ``LIBRARY_TOP`` by their scale-only χ²; pairwise
 #: mixtures are formed among the best ``MIXTURE_TOP`` of the same lamp technology.  The others' evidence is
