@@ -11,7 +11,11 @@ criterion and rejected because it is dominated by line-spectrum lamps that no ca
 model floor, and prefers a very flexible smooth prior (amplitude 2, length 40 nm) that reconstructs white
 points worse (median ΔE00 0.90 against 0.44) — recorded in benchmarks/RESULTS_generalisation.md.
 
-Usage: ``PYTHONPATH=. python tools/fit_illuminant_settings.py [--lamps N]``
+``--stage family`` searches the families' prior log-weights (``--new-family F`` starts a registered family
+absent, so that adding it is a change the search must accept); ``--stage correction`` searches the correction's
+amplitude and length scale; both with ``--guard`` compare lamp kinds (see their docstrings).
+
+Usage: ``PYTHONPATH=. python tools/fit_illuminant_settings.py [--lamps N] [--stage gp|family|correction]``
 """
 
 import argparse
@@ -82,8 +86,6 @@ def main():
     ap.add_argument("--new-family", action="append", default=[], help="family stage: a family that starts absent "
                     "(log-weight −inf), so that adding it must pass the criterion (and the guard)")
     ap.add_argument("--workers", type=int, default=1, help="correction stage: processes")
-    ap.add_argument("--correction-of", choices=("all", "smooth-sources"), default="all",
-                    help="correction stage: whose correction is searched (smooth-sources: planck, daylight)")
     args = ap.parse_args()
     cams = []
     for path in ("scenes/cameras/default_six_band.csv", "scenes/cameras/alt_six_band.csv"):
@@ -98,7 +100,7 @@ def main():
     if args.stage == "family":
         return family_stage(lamps, cams, guard=args.guard, new_families=tuple(args.new_family))
     if args.stage == "correction":
-        return correction_stage(lamps, cams, guard=args.guard, workers=args.workers, which=args.correction_of)
+        return correction_stage(lamps, cams, guard=args.guard, workers=args.workers)
 
     seen = {}
 
@@ -229,10 +231,8 @@ def family_stage(lamps, cams, guard=None, new_families=()):
 
 def _one_lamp(task):
     """White ΔE00, smoothed and plain angle of one held-in lamp's estimate under the given correction setting."""
-    (name, e, is_measured), cam, ca, cl, which = task
-    if which == "all":
-        settings.CORRECTION_AMPLITUDE, settings.CORRECTION_LENGTH_NM = ca, cl
-    settings.SMOOTH_SOURCE_CORRECTION_AMPLITUDE, settings.SMOOTH_SOURCE_CORRECTION_LENGTH_NM = ca, cl
+    (name, e, is_measured), cam, ca, cl = task
+    settings.CORRECTION_AMPLITUDE, settings.CORRECTION_LENGTH_NM = ca, cl
     _candidate.gp_basis.cache_clear()
     A = sc.band_matrix(cam)
     if is_measured:     # itself and every candidate within 3° left out, as the benchmark does
@@ -244,19 +244,14 @@ def _one_lamp(task):
     return (sc.white_point_delta_e00(est, e), sc.smoothed_angle_deg(est, e), sc.spectral_angle_deg(est, e))
 
 
-def correction_stage(lamps, cams, guard=None, workers=1, which="all"):
-    """Grid search over the correction's amplitude and length scale (the families' weights as shipped): of every
-    candidate (``which="all"``), or of the Planckian and daylight candidates only (``"smooth-sources"``; the LED
-    and measured candidates keep the shipped correction).
+def correction_stage(lamps, cams, guard=None, workers=1):
+    """Grid search over the correction's amplitude and length scale (the families' weights as shipped).
 
     Criterion: the mean over lamp kinds of each kind's mean white-point ΔE00; with ``guard``, a setting that raises
     any kind's mean or 90th percentile by more than ``guard`` (relative) above the shipped setting's is refused,
     and a setting replaces the shipped one only if it lowers the criterion by ≥ 1 %."""
     kinds = np.array([_kind(n, m) for n, _, m in lamps])
-    if which == "all":
-        grid = [(settings.CORRECTION_AMPLITUDE, settings.CORRECTION_LENGTH_NM)]
-    else:
-        grid = [(settings.SMOOTH_SOURCE_CORRECTION_AMPLITUDE, settings.SMOOTH_SOURCE_CORRECTION_LENGTH_NM)]
+    grid = [(settings.CORRECTION_AMPLITUDE, settings.CORRECTION_LENGTH_NM)]
     grid += [p for p in itertools.product((0.2, 0.4, 0.8), (60.0, 100.0, 150.0, 250.0)) if p != grid[0]]
     if workers > 1:
         from multiprocessing import Pool
@@ -270,8 +265,7 @@ def correction_stage(lamps, cams, guard=None, workers=1, which="all"):
     print("|---:|---:|---:|" + "---|" * len(set(kinds)) + "---:|")
     results = {}
     for ca, cl in grid:
-        rows = np.array(pmap(_one_lamp, [(lamp, cams[i % len(cams)][0], ca, cl, which)
-                                         for i, lamp in enumerate(lamps)]))
+        rows = np.array(pmap(_one_lamp, [(lamp, cams[i % len(cams)][0], ca, cl) for i, lamp in enumerate(lamps)]))
         d = rows[:, 0]
         per = {k: (d[kinds == k].mean(), np.percentile(d[kinds == k], 90)) for k in sorted(set(kinds))}
         crit = float(np.mean([v[0] for v in per.values()]))
@@ -287,8 +281,7 @@ def correction_stage(lamps, cams, guard=None, workers=1, which="all"):
     best = min(ok, key=lambda p: ok[p][0])
     if ok[best][0] > 0.99 * crit0:
         best = shipped
-    prefix = "" if which == "all" else "SMOOTH_SOURCE_"
-    print(f"\nchosen: {prefix}CORRECTION_AMPLITUDE = {best[0]}, {prefix}CORRECTION_LENGTH_NM = {best[1]:g} "
+    print(f"\nchosen: CORRECTION_AMPLITUDE = {best[0]}, CORRECTION_LENGTH_NM = {best[1]:g} "
           f"(criterion {results[best][0]:.3f}; shipped {crit0:.3f})")
 
 

@@ -45,6 +45,5 @@ def candidates(A, s, sigma, **_):
         family="planck", label="planck", shape=lambda x: planck_spectrum(1e6 / (_MU + _SD * x[0])),
         x0=[np.array([(m0 - _MU) / _SD])], lower=np.array([(_LO - _MU) / _SD]),
         upper=np.array([(_HI - _MU) / _SD]),
-        correction=gp_basis(settings.SMOOTH_SOURCE_CORRECTION_AMPLITUDE,
-                            settings.SMOOTH_SOURCE_CORRECTION_LENGTH_NM),
+        correction=gp_basis(settings.CORRECTION_AMPLITUDE, settings.CORRECTION_LENGTH_NM),
         describe=lambda x: {"cct_K": float(1e6 / (_MU + _SD * x[0]))})]

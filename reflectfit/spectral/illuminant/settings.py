@@ -9,7 +9,6 @@ cameras, over a grid).  Its output is recorded in ``benchmarks/RESULTS_generalis
 """
 
 __all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "CORRECTION_AMPLITUDE", "CORRECTION_LENGTH_NM",
-           "SMOOTH_SOURCE_CORRECTION_AMPLITUDE", "SMOOTH_SOURCE_CORRECTION_LENGTH_NM",
            "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM", "PHOSPHOR_COMPONENTS",
            "FAMILY_LOG_PRIOR"]
 
@@ -19,14 +18,13 @@ SMOOTH_AMPLITUDE = 1.0
 SMOOTH_LENGTH_NM = 120.0
 
 #: Gaussian-process prior of the multiplicative correction exp(f) that every parametric or measured
-#: candidate carries (f in natural-log units; length scale in nm).
+#: candidate carries (f in natural-log units; length scale in nm).  ``--stage correction --guard 0.05`` (amplitude
+#: 0.2/0.4/0.8 × length 60/100/150/250 nm on 140 held-in lamps) keeps 0.4 / 60: every longer length makes the
+#: daylights and smooth lamps better (daylight mean white ΔE00 0.174 → 0.002–0.10) but the measured lamps' 90th
+#: percentile worse by more than the guard (4.39 → 4.7–6.5), also when only the Planckian and daylight
+#: candidates get the longer length (benchmarks/RESULTS_generalisation.md).
 CORRECTION_AMPLITUDE = 0.4
 CORRECTION_LENGTH_NM = 60.0
-
-#: The same correction for the Planckian and daylight candidates (smooth sources: a real filament's or sky's
-#: departure from the model is smooth); the values above serve the LED and measured candidates.
-SMOOTH_SOURCE_CORRECTION_AMPLITUDE = 0.4
-SMOOTH_SOURCE_CORRECTION_LENGTH_NM = 60.0
 
 #: Measured spectra given a full (Laplace) fit: the best ``LIBRARY_TOP`` by their scale-only χ²; pairwise
 #: mixtures are formed among the best ``MIXTURE_TOP`` of the same lamp technology.  The others' evidence is
