@@ -39,7 +39,13 @@ import os
 import sys
 import time
 
-import numpy as np
+# one BLAS thread per process: the estimators' matrices are small, and on a 2-core machine threaded BLAS in two
+# worker processes oversubscribes the cores (measured: the same reflectance estimate 0.065 s single-threaded,
+# seconds with the default threads under load)
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import numpy as np  # noqa: E402
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
