@@ -9,10 +9,13 @@ percentile), the relative RMSE of renders of the estimate against the truth in a
 seed and spp, so common Monte Carlo noise cancels), the estimate's wall-clock time and the process's peak RSS.
 
 "dev" cases are the patterns and colours the method's settings were chosen on (tests/test_pipeline_texture.py and
-the development runs); "held-out" cases use patterns/colours that were not looked at while choosing them.
+the development runs); "held-out" cases use patterns/colours that were not looked at while choosing them; "fresh"
+cases (a checkerboard, thin lines, a gradient over the whole object, saturated CIE TCS / NIST CQS colours meeting at
+the highlight, a painted cylinder) were added on 2026-12-17, after the method was fixed, and run once
+(RESULTS_textures.md, "Fresh cases").
 
-    python benchmarks/bench_textures.py [--quick] [--classical] [--materials] [--refine] [--cases a,b]
-                                        [--texture-size W H [--edge-variants]]
+    python benchmarks/bench_textures.py [--quick] [--classical] [--materials] [--refine] [--cases a,b] [--set S]
+                                        [--texture-size W H [--edge-variants]] [--command-path] [--save DIR]
 
 The default rows are ``estimate_texture``'s default: the classical texels with their sharp boundaries
 reconstructed (reflectfit.pipeline.texture_edges; "edges"). With ``--classical`` the classical texture (the one
@@ -27,6 +30,14 @@ With ``--texture-size W H`` the estimates have that texture size (``estimate --t
 has it, the edges fitted 2× finer and written as the least-squares approximation of that raster's bilinear field);
 ``--edge-variants`` then also prints, from the same classical texture, the edges fitted on the written raster itself
 (factor 1) and the 2× fit area-averaged onto it.
+
+With ``--command-path`` each case is estimated as ``reflectfit estimate`` does by default
+(``reflectfit.pipeline.uniform_or_textured.estimate_object``, kind "auto": the uniform/textured decision on the
+uniform fit's residual, then the texture refined by differentiable rendering and its sharp boundaries
+reconstructed); a "decision" column says which it chose and the share of differing windows. An object found
+uniform is scored as a texture holding its one S(λ) everywhere. ``--save DIR`` writes each case's capture
+(``DIR/NAME/capture.exr``), true parameters (``truth.json``) and simulated saturation (``saturation.txt``) for the
+command itself.
 
 With ``--materials`` each case is also regularised towards K = its number of distinct colours (``estimate
 --materials K``, reflectfit.pipeline.texture_materials) and the same columns are printed for that texture, with
@@ -54,17 +65,42 @@ CASES = [
     ("disc-sharp", "disc", ["cyan", "magenta"], 0.0, "held-out"),
     ("stripes-sharp", "stripes", ["light skin", "blue", "orange yellow", "purple"], 0.0, "held-out"),
     ("four-smooth-2", "four", ["green", "red", "blue flower", "neutral 6.5 (.44 D)"], 0.03, "held-out"),
+    # added after the method was fixed (2026-12-17), run once each: patterns and colours nobody had looked at
+    ("checker-3", "checker", ["magenta", "yellow green", "neutral 8 (.23 D)"], 0.0, "fresh"),
+    ("lines-thin", "lines", ["white 9.5 (.05 D)", "purplish blue"], 0.0, "fresh"),
+    ("gradient-v", "gradient", ["blue sky", "orange"], 0.0, "fresh"),
+    ("three-saturated", "three", ["VS15", "VS8", "TCS12"], 0.0, "fresh"),
+    ("cylinder-checker", "checker", ["red", "cyan", "neutral 5 (.70 D)"], 0.0, "fresh", "painted_cylinder.xml"),
 ]
 
 
 def _moved(scene_text):
-    """The scene with the camera turned 30° about the sphere (world y) and the light moved."""
+    """The scene with the camera turned 30° about the object (world y) and the light moved (the painted sphere's
+    and the painted cylinder's camera and light)."""
     import math
+    import re
 
+    d = float(re.search(r'origin="0, 0, ([0-9.]+)"', scene_text).group(1))
     a = math.radians(30.0)
-    ox, oz = 6.0 * math.sin(a), 6.0 * math.cos(a)
-    return scene_text.replace('origin="0, 0, 6"', f'origin="{ox:.6f}, 0, {oz:.6f}"') \
-        .replace('x="3" y="2.5" z="5"', 'x="-2" y="3" z="5"')
+    ox, oz = d * math.sin(a), d * math.cos(a)
+    out = scene_text.replace(f'origin="0, 0, {d:g}"', f'origin="{ox:.6f}, 0, {oz:.6f}"') \
+        .replace('x="3" y="2.5" z="5"', 'x="-2" y="3" z="5"').replace('x="-3" y="1.5" z="5"', 'x="2" y="2.5" z="5"')
+    assert out.count("origin=") == 1 and out != scene_text
+    return out
+
+
+def _uniform_as_texture(params, size=(423, 275)):
+    """A copy of a uniform estimate whose reflectance is a texture holding its one S(λ) everywhere (for scoring)."""
+    import copy
+
+    from reflectfit.textures import TEXTURE_WAVELENGTHS_NM, ReflectanceTexture
+
+    q = copy.copy(params)
+    S = np.asarray(params.reflectance(TEXTURE_WAVELENGTHS_NM), float)
+    W, H = size
+    q.reflectance = ReflectanceTexture(TEXTURE_WAVELENGTHS_NM, np.broadcast_to(S, (H, W, S.size)).copy(),
+                                       np.ones((H, W)))
+    return q
 
 
 def _rel_rmse(a, b, mask):
@@ -132,7 +168,7 @@ EDGE_VARIANTS = (("edges fitted on the written raster (factor 1)", {"factor": 1}
 
 
 def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False, refine=False, classical=False,
-             texture_size=None, edge_variants=False):
+             texture_size=None, edge_variants=False, scene_name="painted_sphere.xml", command_path=False, save=None):
     """The metrics of one case for the free texture, and (``materials``) for the texture regularised towards the
     true number of colours (the same estimate, then ``apply_materials``): a list of one or two dicts."""
     from reflectfit import painted
@@ -143,14 +179,41 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
     from reflectfit.spectra import GRID_NM, named_illuminant
 
     cam = default_camera()
-    scene = REPO / "scenes" / "painted_sphere.xml"
+    scene = REPO / "scenes" / scene_name
     tex, _ = painted.painted_texture(pattern, colours, size=(512, 256), softness=softness)
     truth = painted.textured_params(tmp / f"{name}_truth.exr", tex)
     cap, _, info = simulate(scene, cam, truth, spp=spp, seed=0, full_well=8000, read_noise=3)
+    if save is not None:
+        from reflectfit.params import write_params
+        from reflectfit.sensors import write_exr
+
+        d = Path(save) / name
+        d.mkdir(parents=True, exist_ok=True)
+        write_exr(d / "capture.exr", cap, cam.band_names)
+        truth.reflectance.write(d / "truth_reflectance.exr")
+        write_params(d / "truth.json", truth)
+        (d / "saturation.txt").write_text(f"{info['saturation']!r}\n")
     t0 = time.perf_counter()
-    est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], texture_size=texture_size)
+    decision = None
+    if command_path:
+        from reflectfit.forward.scene import load_scene as load
+        from reflectfit.pipeline.uniform_or_textured import estimate_object
+
+        est = estimate_object([cap], [load(scene, cam)], cam, kind="auto", saturation=info["saturation"],
+                              texture_size=texture_size, seed=1)
+        ev = est.params.extra.get("diagnostics", {}).get("texture_evidence")
+        if est.params.textured:
+            decision = "textured" + (f" ({ev['share_differing']:.2f})" if ev else "")
+        else:
+            decision = "uniform" + (f" ({ev['share_differing']:.2f})" if ev else "")
+            est.params = _uniform_as_texture(est.params)
+            est.diagnostics = dict(getattr(est, "diagnostics", None) or {}, texture_size=[423, 275])
+            for attr in ("materials", "refinement"):
+                setattr(est, attr, None)
+    else:
+        est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], texture_size=texture_size)
     seconds = time.perf_counter() - t0
-    variants = [("edges", est, seconds)]
+    variants = [("command" if command_path else "edges", est, seconds)]
     if edge_variants:
         for label, options in EDGE_VARIANTS:
             e = _edges_variant(est, cap, cam, **options)
@@ -180,6 +243,8 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
         p.reflectance.write(tmp / f"{name}_{which}_est.exr")
         t = p.reflectance
         purity, _ = painted.region_purity(pattern, (t.width, t.height), softness=softness)
+        if pattern in painted.BLENDED_PATTERNS:          # a blend everywhere: every fully seen texel
+            purity = np.ones_like(purity)
         mask = (t.seen >= 0.99) & (purity >= 0.999)
         de, _ = painted.texel_delta_e00(t, painted.truth_function(pattern, colours, softness=softness), mask)
         vis = (GRID_NM >= 400) & (GRID_NM <= 700)
@@ -199,10 +264,10 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
                "E_angle_deg": angle, "texels": int(mask.sum()), "dE_median": float(np.median(de)),
                "dE_p95": float(np.percentile(de, 95)), "new_view_pct": 100 * out["new view+light"],
                "new_view_seen_pct": 100 * out["seen only"], "new_illuminant_pct": 100 * out["new illuminant A"],
-               "size": e.diagnostics["texture_size"], "seconds": secs}
-        if e.materials is not None:
+               "size": e.diagnostics["texture_size"], "seconds": secs, "decision": decision}
+        if getattr(e, "materials", None) is not None:
             row["residual"] = e.materials.residual_delta_e00
-        if e.refinement is not None:
+        if getattr(e, "refinement", None) is not None:
             row["refinement"] = e.refinement
         row["peak_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         rows.append(row)
@@ -223,6 +288,12 @@ def main(argv=None):
                     help="also refine each estimate's texture by differentiable rendering (estimate --refine-texture) "
                          "and print its row under the classical one; its time column is the refinement alone")
     ap.add_argument("--cases", default=None, help="comma-separated case names (default: all)")
+    ap.add_argument("--set", default=None, help="comma-separated sets: dev, held-out, fresh (default: all)")
+    ap.add_argument("--command-path", action="store_true",
+                    help="estimate as `reflectfit estimate` does by default (estimate_object, kind auto: the "
+                         "uniform/textured decision, refinement, sharp edges) and print the decision")
+    ap.add_argument("--save", default=None, metavar="DIR",
+                    help="write each case's capture, true parameters and saturation to DIR/NAME/")
     ap.add_argument("--texture-size", type=int, nargs=2, metavar=("W", "H"), default=None,
                     help="texture size of the estimates (estimate --texture-size W H; default: the capture's "
                          "footprint)")
@@ -236,20 +307,25 @@ def main(argv=None):
     cases = CASES[:2] if args.quick else CASES
     if args.cases:
         cases = [c for c in CASES if c[0] in args.cases.split(",")]
+    if args.set:
+        cases = [c for c in cases if c[4] in args.set.split(",")]
     extra = " ΔE00 to free (median / p95) |" if args.materials else ""
     if args.refine:
         extra += " refined texels | held-out χ²/value classical → refined | peak RSS MiB |"
     kinds = args.materials or args.refine or args.classical or args.edge_variants
-    print("| case | set | texture |" + (" texture kind |" if kinds else "") + " γ err % | E angle ° | texels "
+    dec = " decision (share) |" if args.command_path else ""
+    print("| case | set | texture |" + dec + (" texture kind |" if kinds else "") + " γ err % | E angle ° | texels "
           "| ΔE00 median | ΔE00 p95 | new view+light % | new view+light, seen surface % | new illuminant % | "
           "estimate s |" + extra)
-    print("|---" * (12 + bool(kinds) + args.materials + 3 * args.refine) + "|")
+    print("|---" * (12 + args.command_path + bool(kinds) + args.materials + 3 * args.refine) + "|")
     with tempfile.TemporaryDirectory() as d:
-        for name, pattern, colours, softness, which in cases:
+        for name, pattern, colours, softness, which, *scene in cases:
             for r in run_case(name, pattern, colours, softness, Path(d), materials=args.materials,
                               refine=args.refine, classical=args.classical, texture_size=args.texture_size,
-                              edge_variants=args.edge_variants):
+                              edge_variants=args.edge_variants, scene_name=(scene or ["painted_sphere.xml"])[0],
+                              command_path=args.command_path, save=args.save):
                 kind = f" {r['variant']} |" if kinds else ""
+                kind = (f" {r['decision']} |" if args.command_path else "") + kind
                 res = ""
                 if args.materials:
                     res = (f" {r['residual']['median']:.2f} / {r['residual']['p95']:.2f} |" if "residual" in r

@@ -17,23 +17,34 @@ from .spectra import GRID_NM, Spectrum
 from .textures import ReflectanceTexture
 
 __all__ = ["painted_texture", "colourchecker_spectra", "textured_params", "texel_delta_e00", "PATTERNS",
-           "HIGHLIGHT_UV"]
+           "BLENDED_PATTERNS", "HIGHLIGHT_UV"]
 
 #: (u, v) of the highlight's centre on scenes/painted_sphere.xml (the sphere point whose normal bisects the
 #: directions to the light and to the camera): patterns put boundaries through it.
 HIGHLIGHT_UV = (0.7905, 0.4343)
-PATTERNS = ("two", "four", "stripes", "disc")
+PATTERNS = ("two", "four", "stripes", "disc", "checker", "lines", "gradient", "three")
+#: Patterns whose colour is a blend everywhere (no texel lies wholly inside one region): compare every texel.
+BLENDED_PATTERNS = ("gradient",)
+#: "checker": squares of (360/CHECKER_SQUARES[0])° of azimuth × (180/CHECKER_SQUARES[1])° of polar angle
+#: (equal arcs on the equator), colour (column + row) mod 3, so that each junction has three colours.
+CHECKER_SQUARES = (12, 6)
+#: "lines": lines of constant v (latitude), LINE_WIDTH_V wide (≈ 3 texels of the 256×192 capture's classical
+#: texture, 1/275 in v) every LINE_PERIOD_V, one centred on the highlight.
+LINE_WIDTH_V, LINE_PERIOD_V = 0.011, 0.055
 
 
 def colourchecker_spectra(names, wavelengths_nm):
     """ColorChecker (BabelColor Average) reflectances by patch name, array (len(names), C) on ``wavelengths_nm``
-    (linear interpolation, held constant beyond 380/730 nm)."""
+    (linear interpolation, held constant beyond 380/730 nm). A name ``TCS01`` … ``TCS14`` (CIE 1995 test colour
+    samples) or ``VS1`` … ``VS15`` (NIST CQS 9.0) takes that sample, also held out of the reflectance prior."""
     import colour
+    from colour.quality import SDS_TCS, SDS_VS
 
     chart = colour.SDS_COLOURCHECKERS["BabelColor Average"]
+    other = {**SDS_TCS["CIE 1995"], **SDS_VS["NIST CQS 9.0"]}
     out = []
     for name in names:
-        sd = chart[name]
+        sd = chart[name] if name in chart else other[name]
         out.append(np.interp(wavelengths_nm, sd.wavelengths, sd.values))
     return np.array(out)
 
@@ -61,6 +72,25 @@ def _region_weights(pattern, u, v, softness):
         r = np.hypot((u - hu) * 2.0, v - hv)          # u spans 2π, v spans π: equal arc lengths
         a = step(0.12 - r)
         return np.stack([1 - a, a], axis=-1)
+    if pattern == "lines":
+        d = np.abs(np.mod(v - hv + LINE_PERIOD_V / 2, LINE_PERIOD_V) - LINE_PERIOD_V / 2)
+        a = step(LINE_WIDTH_V / 2 - d)
+        return np.stack([1 - a, a], axis=-1)
+    if pattern == "gradient":
+        # a linear blend in v from pole to pole (softness does not apply)
+        a = np.clip(v, 0.0, 1.0)
+        return np.stack([1 - a, a], axis=-1)
+    if pattern in ("checker", "three"):
+        if softness > 0:
+            raise ValueError(f"pattern {pattern!r} is sharp only (softness 0)")
+        if pattern == "checker":
+            nu, nv = CHECKER_SQUARES
+            k = (np.floor(np.mod(u, 1.0) * nu) + np.floor(np.clip(v, 0, 1 - 1e-12) * nv)).astype(int) % 3
+        else:
+            # three sectors of 120° meeting at the highlight (a Y junction), in equal-arc coordinates
+            theta = np.arctan2(v - hv, (u - hu) * 2.0)
+            k = np.floor(np.mod(theta + np.pi / 2, 2 * np.pi) / (2 * np.pi / 3)).astype(int) % 3
+        return (k[..., None] == np.arange(3)).astype(float)
     raise ValueError(f"unknown pattern {pattern!r} (one of {', '.join(PATTERNS)})")
 
 
@@ -69,10 +99,13 @@ def painted_texture(pattern, colours, *, size=(512, 256), softness=0.0, waveleng
 
     Parameters
     ----------
-    pattern : {"two", "four", "stripes", "disc"}
-        Region layout in UV; boundaries pass through :data:`HIGHLIGHT_UV`.
+    pattern : {"two", "four", "stripes", "disc", "checker", "lines", "gradient", "three"}
+        Region layout in UV; boundaries pass through :data:`HIGHLIGHT_UV` ("checker": a 12 × 6 checkerboard of
+        three colours; "lines": thin lines of constant v on a background; "gradient": a linear blend in v over
+        the whole object; "three": three 120° sectors meeting at the highlight).
     colours : sequence of str
-        ColorChecker patch names, one per region (2 for "two"/"disc", 4 for "four"/"stripes").
+        ColorChecker patch names (or TCS/VS sample names), one per region (2 for "two"/"disc"/"lines"/"gradient",
+        3 for "checker"/"three", 4 for "four"/"stripes"; "lines": background, then lines).
     size : (int, int)
         Texture width and height (texels).
     softness : float
