@@ -27,14 +27,11 @@ def main(argv=None):
     import bench_textures as bt
     from reflectfit import painted
     from reflectfit.params import read_params
-    from reflectfit.spectra import GRID_NM
     from reflectfit.textures import ReflectanceTexture
 
     case = next(c for c in bt.CASES if c[0] == name)
     _, pattern, colours, softness = case[:4]
     p = read_params(fit / "params.json")
-    truth_E = None
-    import json
     truth = read_params(fit.parent / "truth.json")
     t = p.reflectance
     purity, label = painted.region_purity(pattern, (t.width, t.height), softness=softness)
