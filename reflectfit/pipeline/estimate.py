@@ -36,12 +36,11 @@ Indirect-light correction
 The model of stage 4 holds direct light from the point sources only. On a concave object the captured
 light also holds interreflections, mostly body-coloured; fitted as they are, they go into x and y and pull γ
 and the illuminant's colour (the numbers measured on scenes/vase.xml are in ``benchmarks/RESULTS_estimate.md``,
-"The vase: interreflections and the indirect-light correction"). The correction is a fixed point: render the
-current estimate through the plugin with the scene's own integrator and with the same integrator at
-``max_depth`` 2 (direct light only) with the same seed (:func:`reflectfit.forward.render_indirect`), subtract
-the difference from the captures and redo stages 4–5. The indirect light is a small part of the signal and
-depends smoothly on the parameters, so the error contracts fast, at two renders of :data:`INDIRECT_SPP` spp per
-step (the first a quarter). Scenes with the ``direct`` integrator are not touched.
+"The vase: interreflections and the indirect-light correction"). The correction is a fixed point
+(:func:`.indirect.correct_indirect`, shared with the textured pipeline): render the current estimate through the
+plugin with the scene's own integrator and with the same integrator at ``max_depth`` 2 (direct light only) with
+the same seed (:func:`reflectfit.forward.render_indirect`), subtract the difference from the captures and redo
+stages 4–5, :data:`INDIRECT_ITERATIONS` times. Scenes with the ``direct`` integrator are not touched.
 
 Scale convention (SPEC §3: only α·S·E and β·E are seen)
 -------------------------------------------------------
@@ -62,6 +61,7 @@ from ..errors import InputError
 from ..forward.scene import object_initial_guess, reference_luminance, scene_illuminant
 from ..params import ModelParams
 from ..spectra import GRID_NM, Spectrum, luminance
+from .indirect import INDIRECT_ITERATIONS, INDIRECT_SPP, correct_indirect
 
 __all__ = ["EstimateResult", "TexturedObject", "estimate", "load_inputs", "Progress", "STAGES", "INDIRECT_ITERATIONS", "INDIRECT_SPP",
            "LIGHT_NFEV", "LIGHT_CHECK_NFEV"]
@@ -70,11 +70,6 @@ __all__ = ["EstimateResult", "TexturedObject", "estimate", "load_inputs", "Progr
 LIGHT_NFEV = 60
 LIGHT_CHECK_NFEV = 12
 STAGES = ("scenes", "geometry", "regions", "geometric", "spectra", "refine")
-#: Steps of the indirect-light correction of the classical fit (scenes with interreflections only).
-INDIRECT_ITERATIONS = 3
-#: Samples per pixel of each of the two renders per step of the indirect-light correction (the first step's
-#: Monte Carlo noise, like its other errors, is damped by the later steps: it gets a quarter).
-INDIRECT_SPP = 256
 
 
 class TexturedObject(Exception):
@@ -331,7 +326,6 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
               refine_spp, seed, capture_names, illuminant_exclude, indirect_iterations, bin_factor, noise, illuminant,
               refine_light, check_light, texture_check):
     """The body of :func:`estimate` (``progress`` already resolved to a callable or ``None``)."""
-    from ..forward.render import render_indirect
     from ..forward.scene import LoadedScene, interreflection_depth, load_scene, reload_with_params
     from . import refine as refine_mod
     from .geometric import ModelWeights
@@ -485,36 +479,21 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                 v = np.ones_like(c)
                 v[g.pixels[rr, 0], g.pixels[rr, 1]] = sd ** 2
                 variances.append(v)
-        indirect_log = []
         if any(interreflecting) and indirect_iterations > 0:
             # the classical model holds direct light only: subtract the interreflected light of the current
-            # estimate (rendered through the plugin with the scene's integrator, minus its direct part) from the
-            # captures and fit again — a fixed point that contracts fast, since the indirect light is a small
-            # part of the signal and depends smoothly on the parameters (see the module docstring)
-            for it in range(int(indirect_iterations)):
-                t0 = time.perf_counter()
-                report("geometric", 0.0, f"indirect light {it + 1}/{indirect_iterations}")
-                corrected = []
-                share = []
-                for c, (s, v, g, rr) in enumerate(zip(fit_scenes, values, geometry, rows)):
-                    spp_it = INDIRECT_SPP if it > 0 else max(INDIRECT_SPP // 4, 1)
-                    ind = render_indirect(s, classical, spp=spp_it, seed=seed + 7 * it + 1000 * c)
-                    if ind is None:
-                        corrected.append(v)
-                        continue
-                    ind_rows = ind[g.pixels[rr, 0], g.pixels[rr, 1]]
-                    share.append(float(np.sum(ind_rows)) / max(float(np.sum(v)), 1e-300))
-                    corrected.append(v - ind_rows)
-                timings["indirect"] = timings.get("indirect", 0.0) + time.perf_counter() - t0
-                gamma_before = classical.gamma
-                last = it == int(indirect_iterations) - 1
-                fit, ill, refl, classical = _classical(corrected, start=fit,
-                                                       check=check(corrected) if last else None, **stage)
-                fitted_values = corrected
-                indirect_log.append({"iteration": it + 1, "indirect_share": share,
-                                     "gamma_before": float(gamma_before), "gamma_after": float(classical.gamma)})
-            classical.extra["diagnostics"]["indirect_correction"] = {
-                "iterations": int(indirect_iterations), "spp": INDIRECT_SPP, "log": indirect_log}
+            # estimate from the captures and fit again, a fixed point (.indirect)
+            def refit(st, corrected, last):                # warm-started from the previous step's fit
+                return _classical(corrected, start=st[0], check=check(corrected) if last else None, **stage)
+
+            def select(c, image):                              # the fitted pixels' rows of scene c's image
+                return image[geometry[c].pixels[rows[c], 0], geometry[c].pixels[rows[c], 1]]
+
+            state, fitted_values, _, summary = correct_indirect(
+                (fit, ill, refl, classical), values, fit_scenes, refit, params_of=lambda st: st[3],
+                iterations=indirect_iterations, seed=seed, select=select, timings=timings,
+                report=lambda it, n: report("geometric", 0.0, f"indirect light {it + 1}/{n}"))
+            fit, ill, refl, classical = state
+            classical.extra["diagnostics"]["indirect_correction"] = summary
         return dict(fit_scenes=fit_scenes, fit_captures=fit_captures, geometry=geometry, regions=regions,
                     rows=rows, fit=fit, ill=ill, refl=refl, classical=classical, offsets=offsets,
                     values=fitted_values, noise_models=noise_models, variances=variances,

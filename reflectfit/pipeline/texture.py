@@ -65,8 +65,15 @@ and ``batch`` decide before it runs, from the uniform fit's residual against the
     differentiable rendering with the geometry held, accepted only when held-out pixels fit better,
     :mod:`.texture_refine`.
 
-Limits: direct light only (no interreflection correction, unlike the uniform pipeline); the Dr.Jit refinement of
-the texture is opt-in and changes only texels on colour boundaries; one light colour E for all lights.
+11. **indirect-light correction** — on a scene whose integrator renders interreflections (a concave object,
+    e.g. scenes/painted_vase.xml) steps 1–8 are repeated :data:`.indirect.INDIRECT_ITERATIONS` times on the
+    captures minus the interreflected light of the current estimate, rendered through the ``spectral_bitmap``
+    texture (:func:`.indirect.correct_indirect`, the uniform pipeline's fixed point). The sharp-boundary fit then
+    sees the same corrected captures (:func:`direct_captures`); the Dr.Jit refinement renders with the scene's own
+    integrator and so fits the captures as they are.
+
+Limits: the Dr.Jit refinement of the texture changes only texels on colour boundaries; one light colour E for
+all lights.
 """
 
 import math
@@ -79,7 +86,7 @@ from ..errors import InputError
 from ..forward.scene import object_initial_guess, reference_luminance, scene_illuminant
 from ..spectra import GRID_NM, Spectrum, luminance
 
-__all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "texture_size_for", "BLOCK_PX", "AFFINE", "WEIGHTED",
+__all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for", "BLOCK_PX", "AFFINE", "WEIGHTED",
            "Y_ITERATIONS", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2", "SPECTRAL_CENTRES",
            "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
 
@@ -154,6 +161,8 @@ class TextureEstimate:
     materials : TextureMaterials or None
         The K-material regularisation (:func:`.texture_materials.apply_materials`) when asked for; then
         ``params.reflectance`` is the regularised texture and ``materials.free_texture`` the free one.
+    indirect_light : list or None
+        Per capture, the interreflected light the indirect-light correction subtracted (step 11).
     """
 
     params: object
@@ -180,6 +189,9 @@ class TextureEstimate:
     #: The :class:`~.texture_edges.EdgeResult` when the sharp boundaries were reconstructed (``params.reflectance``
     #: is then its texture, ``edges.base_texture`` the texture before).
     edges: object = None
+    #: Per capture, the interreflected light subtracted from it by the indirect-light correction (array (H, W, K),
+    #: or ``None``; :func:`direct_captures`); ``None`` when no correction ran.
+    indirect_light: list = None
 
 
 # -- texture size ------------------------------------------------------------------------------------------------
@@ -620,7 +632,7 @@ def _texel_spectra(xt, E, camera, noise_rel):
 
 # -- the estimator ---------------------------------------------------------------------------------------------
 def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture=False, refine_options=None,
-                     sharp_edges=None, edge_options=None, **kwargs):
+                     sharp_edges=None, edge_options=None, indirect_iterations=None, seed=1, **kwargs):
     """Estimate α, β, γ, n, E(λ) and a reflectance texture S(λ; u, v) from capture(s) of a textured object.
 
     Parameters
@@ -665,6 +677,11 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
         the size written (:func:`.texture_edges.apply_edge_reconstruction`).
     edge_options : dict, optional
         Keywords for :func:`.texture_edges.reconstruct_edges` (``factor``, ``keep_size``).
+    indirect_iterations : int, optional
+        Steps of the indirect-light correction on scenes whose integrator renders interreflections (step 11;
+        default :data:`.indirect.INDIRECT_ITERATIONS`; 0: none). No effect on other scenes.
+    seed : int
+        Base seed of the indirect-light renders.
 
     Returns
     -------
@@ -688,7 +705,8 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
             raise InputError("the texture refinement and --materials cannot be combined (the materials' weights "
                              "describe the classical texture); give one of them")
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        result = _estimate_texture(captures, scenes, camera, **kwargs)
+        result = _estimate_texture_direct(captures, scenes, camera, indirect_iterations=indirect_iterations,
+                                          seed=seed, **kwargs)
     result.diagnostics["texture_size_given"] = kwargs.get("texture_size") is not None
     if refine_texture:
         result = apply_texture_refinement(result, captures, camera, progress=kwargs.get("progress"),
@@ -699,6 +717,60 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
         result = apply_edge_reconstruction(result, captures, camera, progress=kwargs.get("progress"),
                                            **(edge_options or {}))
     return result if materials is None else apply_materials(result, materials)
+
+
+def _estimate_texture_direct(captures, scenes, camera, *, indirect_iterations=None, seed=1, **kwargs):
+    """:func:`_estimate_texture`, with the indirect-light correction (step 11) on interreflecting scenes."""
+    from ..forward import LoadedScene, load_scene
+    from ..forward.scene import interreflection_depth
+    from .indirect import INDIRECT_ITERATIONS, correct_indirect
+
+    iterations = INDIRECT_ITERATIONS if indirect_iterations is None else int(indirect_iterations)
+    if iterations < 0:
+        raise InputError(f"indirect_iterations {iterations}: give 0 (no correction) or more")
+    if len(captures) != len(scenes) or not captures:
+        raise InputError(f"{len(captures)} capture(s) but {len(scenes)} scene(s)")
+    loaded = [s if isinstance(s, LoadedScene) else load_scene(s, camera) for s in scenes]
+    result = _estimate_texture(captures, loaded, camera, **kwargs)
+    if iterations == 0 or not any(interreflection_depth(s) is not None for s in loaded):
+        return result
+    t_start = time.perf_counter()
+    raw = [np.asarray(c, np.float64) for c in captures]
+    # the refits see the captures minus interreflections: the pixels saturated (or marked invalid) in the captures
+    # as they are stay out, at the saturation level the first fit used (given, or detected on them)
+    saturation = result.diagnostics["saturation"]
+    valid = kwargs.get("valid") or [None] * len(raw)
+    valid = [(np.ones(c.shape[:2], bool) if v is None else np.asarray(v, bool))
+             & (True if saturation is None else ~np.any(c >= saturation * (1.0 - 1e-5), axis=-1))
+             for c, v in zip(raw, valid)]
+    refit_kwargs = dict(kwargs, saturation=saturation, valid=valid)
+    progress = kwargs.get("progress")
+    timings = {}
+
+    def refit(previous, corrected, last):
+        return _estimate_texture(corrected, loaded, camera, **refit_kwargs)
+
+    final, _, images, summary = correct_indirect(
+        result, raw, loaded, refit, params_of=lambda r: r.params, iterations=iterations, seed=seed,
+        timings=timings, report=lambda it, n: progress("geometric", 0.0, f"indirect light {it + 1}/{n}")
+        if progress else None)
+    final.indirect_light = images
+    final.warnings = list(dict.fromkeys(result.warnings + final.warnings))
+    final.diagnostics["saturation"] = saturation
+    final.diagnostics["indirect_correction"] = summary
+    final.params.extra["diagnostics"] = final.diagnostics
+    final.timings["indirect"] = timings.get("indirect", 0.0)
+    final.timings["total"] = result.timings.get("total", 0.0) + time.perf_counter() - t_start
+    return final
+
+
+def direct_captures(result, captures):
+    """The captures as the direct-light model of ``result`` sees them: minus the interreflected light its
+    indirect-light correction subtracted (:attr:`TextureEstimate.indirect_light`), else as they are (float64)."""
+    captures = [np.asarray(c, np.float64) for c in captures]
+    if result.indirect_light is None:
+        return captures
+    return [c if ind is None else c - ind for c, ind in zip(captures, result.indirect_light)]
 
 
 def apply_texture_refinement(result, captures, camera, *, progress=None, **options):

@@ -404,6 +404,8 @@ def apply_edge_reconstruction(result, captures, camera, *, progress=None, **opti
     (``estimate_texture``'s ``texture_size``: the size asked for is the size written) or the finer raster would
     pass :data:`.texture.MAX_TEXTURE_SIZE` a side — then it keeps the classical size, the accepted texels the
     least-squares bilinear approximation of the finer raster (``keep_size``, module docstring step 5b). ``factor`` and ``keep_size`` in ``options`` override this.
+    ``captures`` are those the estimate was made from; the interreflected light that its indirect-light correction
+    subtracted (``result.indirect_light``) is subtracted from them here too.
     ``params.reflectance`` becomes the new texture (unchanged when no edge is accepted), ``result.edges`` the
     :class:`EdgeResult`; ``diagnostics["edge_reconstruction"]`` holds its summary, ``diagnostics["texture_size"]``
     and ``["texels_seen"]`` describe the texture written, and ``timings["edges"]`` the time.
@@ -418,8 +420,11 @@ def apply_edge_reconstruction(result, captures, camera, *, progress=None, **opti
         base = result.params.reflectance
         if result.diagnostics.get("texture_size_given") or default_factor(base.width, base.height) < EDGE_FACTOR:
             options["keep_size"] = True
-    captures = [np.asarray(c, np.float64) for c in captures]
-    edges = reconstruct_edges(result, captures, camera, progress=report, **options)
+    from .texture import direct_captures
+
+    # the edges are fitted through the direct-light model: to the captures minus the interreflected light that
+    # the estimate's indirect-light correction subtracted, if any
+    edges = reconstruct_edges(result, direct_captures(result, captures), camera, progress=report, **options)
     result.params.reflectance = edges.texture
     result.edges = edges
     t = edges.texture

@@ -138,7 +138,7 @@ def _texture(captures, scenes, camera, texture_size, materials, refine_texture, 
         tex = estimate_texture(captures, scenes, camera, saturation=options.get("saturation"),
                                mask=options.get("mask"), valid=options.get("valid"), texture_size=texture_size,
                                progress=report, capture_names=options.get("capture_names"),
-                               sharp_edges=False)
+                               sharp_edges=False, seed=options.get("seed", 1))
         if refine:
             tex = apply_texture_refinement(tex, captures, camera, progress=report, seed=options.get("seed", 1))
         if edges:                                    # last: on the refined texture, once
