@@ -48,7 +48,21 @@ LEDS_NOT_MET = {"LED-B1": 2.9, "LED-B2": 2.9, "LED-B3": 3.4}            # measur
 LINES_MET = ["FL4", "FL6", "FL10", "FL11", "FL12", "HP1", "HP2", "HP3"]
 LINES_NOT_MET = {"FL1": (1.09, 0.92), "FL2": (1.43, 1.79), "FL3": (3.09, 4.26),     # measured white ΔE00,
                  "FL5": (1.11, 1.02), "FL7": (3.71, 3.54), "FL8": (2.19, 4.07),     # smoothed angle °
-                 "FL9": (1.60, 4.57), "HP4": (0.46, 4.81), "HP5": (1.11, 3.16)}
+                 "FL9": (1.60, 4.57), "HP4": (0.96, 4.82), "HP5": (1.11, 3.16)}
+# HP4's white point was 0.46 before the correction's amplitude got its hyperprior (settings.CORRECTION_SCALES,
+# chosen on held-in lamps): the stiffly corrected Planckian now takes more of its posterior (0.96)
+
+
+@pytest.mark.parametrize("name", ("A", "D50", "D65", "D75"))
+def test_cie_sources_are_recovered_by_their_family(name, camera, A):
+    """A CIE daylight or illuminant A is its family's model exactly: with the correction's amplitude
+    marginalised (settings.CORRECTION_SCALES) the estimate is that model (measured ≤ 0.012°, default camera;
+    0.5–0.64° for the daylights before, when the broad correction left a Planckian 15–25 % of the posterior).
+    Bound 0.1°: ten times the measured value, far below the old error."""
+    E = _truth(name)
+    e = il.estimate_illuminant(A @ E, camera, n_samples=0).spectrum.values
+    assert sc.spectral_angle_deg(e, E) <= 0.1
+    assert sc.white_point_delta_e00(e, E) <= 0.05
 
 
 def test_held_out_spectra_are_not_candidates():

@@ -13,7 +13,8 @@ points worse (median ΔE00 0.90 against 0.44) — recorded in benchmarks/RESULTS
 
 ``--stage family`` searches the families' prior log-weights (``--new-family F`` starts a registered family
 absent, so that adding it is a change the search must accept); ``--stage correction`` searches the correction's
-amplitude and length scale; both with ``--guard`` compare lamp kinds (see their docstrings).
+amplitude and length scale, ``--stage scales`` the hyperprior on its amplitude; with ``--guard`` they compare
+lamp kinds (see their docstrings).
 
 Usage: ``PYTHONPATH=. python tools/fit_illuminant_settings.py [--lamps N] [--stage gp|family|correction]``
 """
@@ -74,10 +75,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--lamps", type=int, default=20, help="measured held-in lamps (and half as many of each "
                     "synthetic kind)")
-    ap.add_argument("--stage", choices=("gp", "family", "correction"), default="gp",
+    ap.add_argument("--stage", choices=("gp", "family", "correction", "scales"), default="gp",
                     help="gp: the smooth candidate's and the correction's settings (default); family: the families' "
                     "prior log-weights (settings.FAMILY_LOG_PRIOR), the GP settings as shipped; correction: the "
-                    "correction's amplitude and length scale on a grid, criterion and guard as the family stage's")
+                    "correction's amplitude and length scale on a grid, criterion and guard as the family stage's; "
+                    "scales: the correction amplitude's hyperprior (settings.CORRECTION_SCALES)")
     ap.add_argument("--daylights", type=int, default=0, help="also CIE daylights of random CCT (4000–10000 K) among "
                     "the held-in lamps")
     ap.add_argument("--guard", type=float, default=None, help="family stage: criterion the mean over lamp kinds, "
@@ -99,6 +101,8 @@ def main():
 
     if args.stage == "family":
         return family_stage(lamps, cams, guard=args.guard, new_families=tuple(args.new_family))
+    if args.stage == "scales":
+        return scales_stage(lamps, cams, guard=args.guard, workers=args.workers)
     if args.stage == "correction":
         return correction_stage(lamps, cams, guard=args.guard, workers=args.workers)
 
@@ -140,7 +144,8 @@ def _all_fits(lamps, cams):
         measured = measured_candidates(exclude, near_duplicate_deg=3.0) if is_measured else measured_candidates()
         s = A @ e
         sigma = band_sigma(s, None)
-        cands = [c for m in ILLUMINANT_METHODS.values() for c in m(A, s, sigma, measured=measured)]
+        cands = _candidate.correction_variants([c for m in ILLUMINANT_METHODS.values()
+                                                for c in m(A, s, sigma, measured=measured)])
         fits = [fit_candidate(c, A, s, sigma) for c in cands]
         out.append((e, [f.candidate.family for f in fits], np.array([f.log_evidence for f in fits]),
                     np.array([f.spectrum for f in fits])))
@@ -231,8 +236,10 @@ def family_stage(lamps, cams, guard=None, new_families=()):
 
 def _one_lamp(task):
     """White ΔE00, smoothed and plain angle of one held-in lamp's estimate under the given correction setting."""
-    (name, e, is_measured), cam, ca, cl = task
+    (name, e, is_measured), cam, ca, cl, *scaled = task
     settings.CORRECTION_AMPLITUDE, settings.CORRECTION_LENGTH_NM = ca, cl
+    if scaled:
+        settings.CORRECTION_SCALES, settings.CORRECTION_SCALED_FAMILIES = scaled
     _candidate.gp_basis.cache_clear()
     A = sc.band_matrix(cam)
     if is_measured:     # itself and every candidate within 3° left out, as the benchmark does
@@ -242,6 +249,58 @@ def _one_lamp(task):
         est = estimate_illuminant(A @ e, cam, n_samples=0)
     est = est.spectrum.values
     return (sc.white_point_delta_e00(est, e), sc.smoothed_angle_deg(est, e), sc.spectral_angle_deg(est, e))
+
+
+def _kind_table(rows, kinds):
+    d = rows[:, 0]
+    per = {k: (d[kinds == k].mean(), np.percentile(d[kinds == k], 90)) for k in sorted(set(kinds))}
+    return float(np.mean([v[0] for v in per.values()])), per
+
+
+def _passes(per, per0, guard):
+    return guard is None or all(per[k][0] <= (1 + guard) * per0[k][0] and per[k][1] <= (1 + guard) * per0[k][1]
+                                for k in per0)
+
+
+def _pool_map(workers):
+    if workers > 1:
+        from multiprocessing import Pool
+
+        pool = Pool(workers)
+        return lambda f, t: pool.map(f, t, chunksize=2)
+    return lambda f, t: [f(x) for x in t]
+
+
+def scales_stage(lamps, cams, guard=None, workers=1):
+    """The correction amplitude's hyperprior (``settings.CORRECTION_SCALES`` over
+    ``settings.CORRECTION_SCALED_FAMILIES``) against a single amplitude (``(1.0,)``, the start), criterion and
+    guard as the family stage's; an option replaces the start only if it lowers the criterion by ≥ 1 %."""
+    kinds = np.array([_kind(n, m) for n, _, m in lamps])
+    options = [((1.0,), ())]
+    options += [(sc_, fam) for fam in (("planck", "daylight", "led"), ("planck", "daylight"))
+                for sc_ in ((0.25, 1.0), (0.5, 1.0), (0.25, 0.5, 1.0))]
+    pmap = _pool_map(workers)
+    ca, cl = settings.CORRECTION_AMPLITUDE, settings.CORRECTION_LENGTH_NM
+    print("\n| scales | families | criterion | " + " | ".join(f"{k} mean / 90th" for k in sorted(set(kinds)))
+          + " | median angle ° (smooth kinds) |")
+    print("|---|---|---:|" + "---|" * len(set(kinds)) + "---:|")
+    results = {}
+    for scales, fams in options:
+        rows = np.array(pmap(_one_lamp, [(lamp, cams[i % len(cams)][0], ca, cl, scales, fams)
+                                         for i, lamp in enumerate(lamps)]))
+        crit, per = _kind_table(rows, kinds)
+        results[(scales, fams)] = (crit, per)
+        smooth = np.isin(kinds, ("smooth", "daylight"))
+        print(f"| {', '.join(f'{x:g}' for x in scales)} | {', '.join(fams) or '—'} | {crit:.3f} | "
+              + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in per.values())
+              + f" | {np.median(rows[smooth, 2]):.2f} |", flush=True)
+    crit0, per0 = results[options[0]]
+    ok = {o: r for o, r in results.items() if _passes(r[1], per0, guard)}
+    best = min(ok, key=lambda o: ok[o][0])
+    if ok[best][0] > 0.99 * crit0:
+        best = options[0]
+    print(f"\nchosen: CORRECTION_SCALES = {best[0]}, CORRECTION_SCALED_FAMILIES = {best[1]} "
+          f"(criterion {results[best][0]:.3f}; single amplitude {crit0:.3f})")
 
 
 def correction_stage(lamps, cams, guard=None, workers=1):

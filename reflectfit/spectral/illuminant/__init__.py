@@ -154,8 +154,9 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
     sigma = band_sigma(s, noise)
     A = band_matrix(camera)
     measured = measured_candidates(tuple(exclude), near_duplicate_deg=near_duplicate_deg)
-    cands = [c for m in methods for c in ILLUMINANT_METHODS[m](A, s, sigma, measured=measured)]
-    from ._candidate import fit_candidate
+    from ._candidate import correction_variants, fit_candidate
+
+    cands = correction_variants([c for m in methods for c in ILLUMINANT_METHODS[m](A, s, sigma, measured=measured)])
 
     fits = [fit_candidate(c, A, s, sigma) for c in cands]
     for f in fits:

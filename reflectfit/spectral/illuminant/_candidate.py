@@ -23,7 +23,7 @@ import numpy as np
 from ...spectra import GRID_NM
 from ..laplace import laplace_fit
 
-__all__ = ["Candidate", "CandidateFit", "gp_basis", "fit_candidate"]
+__all__ = ["Candidate", "CandidateFit", "gp_basis", "fit_candidate", "correction_variants"]
 
 
 @lru_cache(maxsize=32)
@@ -114,6 +114,32 @@ class CandidateFit:
         hi = np.concatenate([[np.inf], c.upper, np.full(c.correction.shape[1], np.inf)])
         U = self.laplace.samples(n, rng, lo, hi)
         return np.array([_spectrum(c, u, p) for u in U])
+
+
+def correction_variants(cands):
+    """The candidates with the correction's amplitude marginalised over :data:`.settings.CORRECTION_SCALES`.
+
+    Each candidate of a family in :data:`.settings.CORRECTION_SCALED_FAMILIES` is replaced by one copy per
+    factor f — its correction Φ scaled by f (the same process with f times the amplitude), its prior
+    ``log_prior − ln n`` — so that the candidate's evidence is the sum over the amplitude's discrete prior.
+    Others are returned as they are."""
+    from dataclasses import replace
+
+    from . import settings
+
+    scales = tuple(settings.CORRECTION_SCALES)
+    if scales == (1.0,):
+        return list(cands)
+    out = []
+    for c in cands:
+        if c.family not in settings.CORRECTION_SCALED_FAMILIES or c.correction.shape[1] == 0:
+            out.append(c)
+            continue
+        for f in scales:
+            label = c.label if f == 1.0 else f"{c.label}, correction ×{f:g}"
+            out.append(replace(c, label=label, correction=c.correction * f,
+                               log_prior=c.log_prior - np.log(len(scales))))
+    return out
 
 
 def _spectrum(c, u, p):

@@ -9,8 +9,8 @@ cameras, over a grid).  Its output is recorded in ``benchmarks/RESULTS_generalis
 """
 
 __all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "CORRECTION_AMPLITUDE", "CORRECTION_LENGTH_NM",
-           "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM", "PHOSPHOR_COMPONENTS",
-           "FAMILY_LOG_PRIOR"]
+           "CORRECTION_SCALES", "CORRECTION_SCALED_FAMILIES", "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM",
+           "PHOSPHOR_COMPONENTS", "FAMILY_LOG_PRIOR"]
 
 #: Gaussian-process prior of the ``smooth`` candidate on ln E(λ): amplitude (natural-log units) and
 #: squared-exponential length scale (nm).
@@ -25,6 +25,18 @@ SMOOTH_LENGTH_NM = 120.0
 #: candidates get the longer length (benchmarks/RESULTS_generalisation.md).
 CORRECTION_AMPLITUDE = 0.4
 CORRECTION_LENGTH_NM = 60.0
+
+#: A hyperprior on the correction's amplitude, marginalised by summation: every candidate of the families in
+#: ``CORRECTION_SCALED_FAMILIES`` is fitted once per factor in ``CORRECTION_SCALES`` (its correction's amplitude
+#: ``CORRECTION_AMPLITUDE`` times that factor), each variant with prior weight 1 / (number of factors), so that a
+#: lamp its family describes exactly is not charged for the broad correction a filtered or aged one needs.
+#: Chosen by the guarded held-in search (``tools/fit_illuminant_settings.py --stage scales --guard 0.05``; scales
+#: (0.25, 1), (0.5, 1), (0.25, 0.5, 1) × families planck+daylight(+led)): (0.25, 1) for planck and daylight,
+#: criterion 0.694 → 0.633 (daylight mean white ΔE00 0.174 → 0.005, smooth 0.080 → 0.074, measured 1.401 →
+#: 1.352, LED 1.119 → 1.102; every kind's 90th within 5 %); with led as well the LEDs' 90th rose 2.667 → 2.819,
+#: refused (benchmarks/RESULTS_generalisation.md).
+CORRECTION_SCALES = (0.25, 1.0)
+CORRECTION_SCALED_FAMILIES = ("planck", "daylight")
 
 #: Measured spectra given a full (Laplace) fit: the best ``LIBRARY_TOP`` by their scale-only χ²; pairwise
 #: mixtures are formed among the best ``MIXTURE_TOP`` of the same lamp technology.  The others' evidence is
