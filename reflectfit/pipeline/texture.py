@@ -87,7 +87,8 @@ from ..forward.scene import object_initial_guess, reference_luminance, scene_ill
 from ..spectra import GRID_NM, Spectrum, luminance
 
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for", "BLOCK_PX", "AFFINE", "WEIGHTED",
-           "Y_ITERATIONS", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2", "SPECTRAL_CENTRES",
+           "Y_ITERATIONS", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2", "DENOISE_HALF_WIDTH",
+           "SPECTRAL_CENTRES",
            "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
 
 #: Side of the image blocks that group pixels for the geometric fit (pixels).
@@ -112,6 +113,11 @@ MERGE_SIGMA = 3.0
 ROBUST_CHI2 = 3.0
 #: A texel whose χ² (K degrees of freedom) from its cluster exceeds this is not denoised (0.999 quantile, K = 6).
 OUTLIER_CHI2 = 22.5
+#: Half-width (texels) of the window over which step 6 fits each texel's local plane from the other texels of its
+#: colour cluster: 6, a 13 × 13 window. A full window averages 168 other texels; with the texels' noise correlated
+#: through the pixel footprints they share, the fit's noise is measured about a tenth of one texel's (see
+#: benchmarks/RESULTS_textures.md), while a linear ramp is followed exactly.
+DENOISE_HALF_WIDTH = 6
 #: Colour centres at which the Wiener reflectance estimate is made.
 SPECTRAL_CENTRES = 48
 #: Texels per median pixel footprint along each of u and v (``--texture-size`` overrides). 2 places a sharp
@@ -539,38 +545,118 @@ def _texels(footprints, xs, vs, size, centres, *, deconvolve=True):
     z = np.log(xt)
     nz = vt / xt ** 2
     labels = np.argmin(np.sum((z[:, None, :] - centres[None, :, :]) ** 2, axis=2), axis=1)
-    texel_x[has] = np.exp(_denoise(z, nz, labels))
+    texel_x[has] = np.exp(_denoise(z, nz, labels, has.reshape(Ht, Wt)))
     return texel_x, has, seen, nz, vt
 
 
-def _denoise(z, nz, labels):
-    """Empirical-Bayes shrinkage of texel log colours z (T, K) with noise variances nz (T, K) towards their
-    cluster (labels (T,)); see step 6 of the module docstring."""
+def _window_sum(a, h):
+    """Σ of ``a`` (H, W, …) over the (2h+1) × (2h+1) texel window centred on each texel (zero outside the grid)."""
+    from scipy.ndimage import uniform_filter1d
+
+    n = 2 * h + 1
+    s = uniform_filter1d(a, n, axis=0, mode="constant")
+    return uniform_filter1d(s, n, axis=1, mode="constant") * n * n
+
+
+def _local_plane(zg, wg, h):
+    """Leave-one-out local linear fit of each texel's value from the other texels of its (2h+1)² window.
+
+    ``zg``, ``wg`` (H, W, K): values and weights (0 outside the cluster). Returns the fit at each texel μ (H, W, K)
+    and its variance 1/(Σ w) × e₀ᵀ M̃⁻¹ e₀ (H, W, K), M̃ the window's normalised weighted moment matrix of
+    (1, Δy, Δx); both NaN where the window holds no other weight."""
+    H, W, K = zg.shape
+    yy, xx = np.meshgrid(np.arange(H, dtype=float), np.arange(W, dtype=float), indexing="ij")
+    yy, xx = yy[:, :, None], xx[:, :, None]
+    # moments about the grid origin, then shifted to each texel (exact in float64 at these sizes)
+    S = {}
+    for key, f in (("1", 1.0), ("y", yy), ("x", xx), ("yy", yy * yy), ("xy", xx * yy), ("xx", xx * xx),
+                   ("z", zg), ("yz", yy * zg), ("xz", xx * zg)):
+        S[key] = _window_sum(wg * f, h) - wg * f     # leave the texel itself out
+    s1 = S["1"]
+    ok = s1 > 1e-12 * np.max(s1, initial=0.0)
+    s1s = np.where(ok, s1, 1.0)
+    my, mx = S["y"] / s1s - yy, S["x"] / s1s - xx                   # mean offsets Δy, Δx
+    cyy = S["yy"] / s1s - (S["y"] / s1s) ** 2
+    cxx = S["xx"] / s1s - (S["x"] / s1s) ** 2
+    cxy = S["xy"] / s1s - (S["x"] / s1s) * (S["y"] / s1s)
+    mz = S["z"] / s1s
+    cyz = S["yz"] / s1s - (S["y"] / s1s) * mz
+    cxz = S["xz"] / s1s - (S["x"] / s1s) * mz
+    # slopes from the centred 2×2 system, ridged by a thousandth of a texel² so that a window whose texels lie
+    # on a line (a one-texel strip) gets zero slope across it instead of a singular solve
+    ridge = 1e-3
+    a, b, d = cyy + ridge, cxy, cxx + ridge
+    det = a * d - b * b
+    gy = (d * cyz - b * cxz) / det
+    gx = (a * cxz - b * cyz) / det
+    mu = mz - gy * my - gx * mx                      # the plane at offset 0: mean − slope · mean offset
+    # variance of the plane at offset 0: (1 + m̄ᵀ C⁻¹ m̄) / Σw, m̄ the mean offset, C the offsets' covariance
+    q = (d * my * my - 2 * b * my * mx + a * mx * mx) / det
+    var = (1.0 + q) / s1s
+    mu[~ok], var[~ok] = np.nan, np.nan
+    return mu, var
+
+
+def _denoise(z, nz, labels, seen_mask, *, half_width=None):
+    """Empirical-Bayes shrinkage of texel log colours towards a local linear fit over their own colour cluster.
+
+    Parameters
+    ----------
+    z : array of shape (T, K)
+        Log body band values of the seen texels, in the C order of ``seen_mask``'s True entries.
+    nz : array of shape (T, K)
+        Their noise variances (log units²).
+    labels : array of int (T,)
+        Colour cluster of each texel.
+    seen_mask : array of bool (H, W)
+        Which texels of the texture grid the rows of ``z`` are.
+    half_width : int, optional
+        Window half-width in texels (default :data:`DENOISE_HALF_WIDTH`).
+
+    Returns the denoised log colours, shape (T, K); step 6 of the module docstring."""
+    h = DENOISE_HALF_WIDTH if half_width is None else int(half_width)
     out = z.copy()
-    K = z.shape[1]
+    T, K = z.shape
+    Hg, Wg = seen_mask.shape
+    flat = np.flatnonzero(seen_mask.ravel())
+    ty, tx = np.divmod(flat, Wg)
     for c in np.unique(labels):
         sel = np.flatnonzero(labels == c)
         if sel.size < 8:
             continue
-        zc, nc = z[sel], nz[sel]
-        mu = np.median(zc, axis=0)
-        for _ in range(2):                           # robust mean/covariance: drop the far tail, re-estimate
-            chi = np.sum((zc - mu) ** 2 / nc, axis=1)
+        # the cluster's bounding box plus the window's reach: the filters run on it alone
+        y0, y1 = ty[sel].min(), ty[sel].max() + 1
+        x0, x1 = tx[sel].min(), tx[sel].max() + 1
+        zg = np.zeros((y1 - y0, x1 - x0, K))
+        wg = np.zeros_like(zg)
+        zg[ty[sel] - y0, tx[sel] - x0] = z[sel]
+        wg[ty[sel] - y0, tx[sel] - x0] = 1.0 / nz[sel]
+        mu_g, v_g = _local_plane(zg, wg, h)
+        mu, vmu = mu_g[ty[sel] - y0, tx[sel] - x0], v_g[ty[sel] - y0, tx[sel] - x0]
+        fit = np.all(np.isfinite(mu) & np.isfinite(vmu), axis=1)
+        if fit.sum() < 8:
+            continue
+        sel, zc, nc, mu, vmu = sel[fit], z[sel[fit]], nz[sel[fit]], mu[fit], vmu[fit]
+        d = zc - mu                                  # var(d) = Σ_c + N_t + var(μ_t) (leave-one-out)
+        nv = nc + vmu
+        core = np.ones(sel.size, bool)
+        for _ in range(2):                           # robust covariance of d: drop the far tail, re-estimate
+            chi = np.sum(d ** 2 / nv, axis=1)
             core = chi <= np.quantile(chi, 0.8)
-            w = 1.0 / nc[core]
-            mu = np.sum(w * zc[core], axis=0) / np.sum(w, axis=0)
-        d = zc[core] - mu
-        cov = d.T @ d / max(core.sum() - 1, 1) - np.diag(np.mean(nc[core], axis=0))
+        dc = d[core]
+        cov = dc.T @ dc / max(core.sum() - 1, 1) - np.diag(np.mean(nv[core], axis=0))
         # the central 80 % under-states the spread of a Gaussian by ≈ 0.6 per dimension in variance; a colour
-        # region's true variation is small, so keeping the under-statement is the conservative side of shrinkage
+        # region's variation about its local plane is small, so keeping the under-statement is the conservative
+        # side of shrinkage
         evals, evecs = np.linalg.eigh(0.5 * (cov + cov.T))
         Sigma = (evecs * np.maximum(evals, 0.0)) @ evecs.T + 1e-12 * np.eye(K)
-        chi_all = np.sum((zc - mu) ** 2 / (nc + np.diag(Sigma)[None, :]), axis=1)
+        chi_all = np.sum(d ** 2 / (nv + np.diag(Sigma)[None, :]), axis=1)
         inlier = chi_all <= OUTLIER_CHI2
-        Nt = np.zeros((sel.size, K, K))
-        Nt[:, np.arange(K), np.arange(K)] = nc
-        gain = np.linalg.solve(Sigma[None, :, :] + Nt, (zc - mu)[:, :, None])[:, :, 0]
-        post = mu + gain @ Sigma.T
+        # prior of the texel's true log colour: N(μ_t, Σ_c + V_t), V_t = var(μ_t); observation z_t with noise N_t
+        P = Sigma[None, :, :] + vmu[:, :, None] * np.eye(K)[None]
+        Nt = nc[:, :, None] * np.eye(K)[None]
+        gain = np.linalg.solve(P + Nt, d[:, :, None])[:, :, 0]
+        post = mu + np.einsum("tij,tj->ti", P, gain)
         out[sel[inlier]] = post[inlier]
     return out
 
