@@ -39,12 +39,17 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    most 1. The texture size follows the capture's footprint on the
    surface (:func:`texture_size_for`: :data:`TEXELS_PER_FOOTPRINT` texels per median pixel footprint along u and
    along v) or is given.
-6. **denoising** (empirical Bayes) — per merged colour cluster, the texels' log x_t scatter around the cluster
-   mean by the true colour variation Σ_c plus their noise N_t; Σ_c is estimated as the cluster's robust
-   covariance minus the mean noise, and each texel moves to the posterior mean μ_c + Σ_c (Σ_c + N_t)⁻¹ (z_t − μ_c).
-   A uniform region (Σ_c ≈ 0) thus gets its mean colour, a gradient keeps its own values, and a texel far from
-   its cluster's distribution (χ² with K degrees of freedom above :data:`OUTLIER_CHI2`, e.g. on a boundary) keeps
-   its value.
+6. **denoising** (empirical Bayes, local) — per merged colour cluster c, each texel's log x_t is compared with
+   μ_t, the inverse-variance weighted local plane (1, Δv, Δu) fitted to the *other* texels of the same cluster in
+   the (2h+1) × (2h+1) texel window around it (h = :data:`DENOISE_HALF_WIDTH`; separable ``scipy.ndimage``
+   window sums of the weighted moments, a thousandth-texel² ridge on the slopes). Its deviation d_t = z_t − μ_t
+   scatters by the cluster's true variation about the plane Σ_c, the texel's noise N_t and the plane's variance
+   V_t; Σ_c is the robust (central 80 %) covariance of d minus the mean N_t + V_t, and each texel moves to the
+   posterior mean μ_t + (Σ_c + V_t)(Σ_c + V_t + N_t)⁻¹ d_t. A uniform region (Σ_c ≈ 0) thus gets its local mean
+   colour (the plane of a full window averages 168 texels), a smooth gradient — which k-means cuts into several
+   clusters — keeps its ramp, since a plane follows it up to its curvature (a mean over the whole cluster would
+   pull each band of it towards the band's centre), and a texel far from its plane (χ² with K
+   degrees of freedom above :data:`OUTLIER_CHI2`, e.g. on a boundary) keeps its value.
 7. **spectra** — E(λ) from y (:func:`reflectfit.spectral.illuminant.estimate_illuminant`, scaled as the uniform pipeline does). S(λ)
    per texel: the texel colours are quantised (k-means, :data:`SPECTRAL_CENTRES` centres in log x), the
    locally weighted Wiener estimate :func:`reflectfit.spectral.reflectance.estimate_reflectance` is made at each centre, and each
@@ -114,9 +119,11 @@ ROBUST_CHI2 = 3.0
 #: A texel whose χ² (K degrees of freedom) from its cluster exceeds this is not denoised (0.999 quantile, K = 6).
 OUTLIER_CHI2 = 22.5
 #: Half-width (texels) of the window over which step 6 fits each texel's local plane from the other texels of its
-#: colour cluster: 6, a 13 × 13 window. A full window averages 168 other texels; with the texels' noise correlated
-#: through the pixel footprints they share, the fit's noise is measured about a tenth of one texel's (see
-#: benchmarks/RESULTS_textures.md), while a linear ramp is followed exactly.
+#: colour cluster: 6, a 13 × 13 window. A full window averages 168 other texels, so independent texel noise falls
+#: about 13× inside a region and still 5× over a whole region including its truncated edge windows
+#: (tests/test_texture_denoise.py); the texels' real noise is correlated through the pixels they share, which
+#: lowers the gain (benchmarks/RESULTS_textures.md). A linear ramp is followed exactly; a wider window averages
+#: more but bends more with a gradient's curvature and reaches further across gaps.
 DENOISE_HALF_WIDTH = 6
 #: Colour centres at which the Wiener reflectance estimate is made.
 SPECTRAL_CENTRES = 48
@@ -639,10 +646,8 @@ def _denoise(z, nz, labels, seen_mask, *, half_width=None):
         sel, zc, nc, mu, vmu = sel[fit], z[sel[fit]], nz[sel[fit]], mu[fit], vmu[fit]
         d = zc - mu                                  # var(d) = Σ_c + N_t + var(μ_t) (leave-one-out)
         nv = nc + vmu
-        core = np.ones(sel.size, bool)
-        for _ in range(2):                           # robust covariance of d: drop the far tail, re-estimate
-            chi = np.sum(d ** 2 / nv, axis=1)
-            core = chi <= np.quantile(chi, 0.8)
+        chi = np.sum(d ** 2 / nv, axis=1)            # robust covariance of d: its central 80 % (d has mean 0)
+        core = chi <= np.quantile(chi, 0.8)
         dc = d[core]
         cov = dc.T @ dc / max(core.sum() - 1, 1) - np.diag(np.mean(nv[core], axis=0))
         # the central 80 % under-states the spread of a Gaussian by ≈ 0.6 per dimension in variance; a colour
