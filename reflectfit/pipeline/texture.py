@@ -604,6 +604,23 @@ def _local_plane(zg, wg, h):
     return mu, var
 
 
+def _robust_excess_cov(d, nv):
+    """Covariance of deviations d (N, K) in excess of their noise variances nv (N, K): Σ w (d dᵀ − diag nv) / Σ w
+    over their central 80 % (χ² in noise units), w = 1 / (mean over bands of nv), clipped to be positive
+    semi-definite. Unbiased for any weights when E[d dᵀ] = Σ + diag nv; the weights keep a few very noisy texels (at
+    the limb, at a window's edge) from dominating the noise term. The central 80 % under-states a Gaussian's spread
+    by ≈ 0.6 per dimension in variance; a colour region's variation is small, so keeping the under-statement is the
+    conservative side of shrinkage."""
+    K = d.shape[1]
+    chi = np.sum(d ** 2 / nv, axis=1)
+    core = chi <= np.quantile(chi, 0.8)
+    dc, nvc = d[core], nv[core]
+    w = 1.0 / np.mean(nvc, axis=1)
+    cov = (dc * w[:, None]).T @ dc / np.sum(w) - np.diag(w @ nvc / np.sum(w))
+    evals, evecs = np.linalg.eigh(0.5 * (cov + cov.T))
+    return (evecs * np.maximum(evals, 0.0)) @ evecs.T + 1e-12 * np.eye(K)
+
+
 def _denoise(z, nz, labels, seen_mask, *, half_width=None):
     """Empirical-Bayes shrinkage of texel log colours towards a local linear fit over their own colour cluster.
 
@@ -631,7 +648,7 @@ def _denoise(z, nz, labels, seen_mask, *, half_width=None):
         sel = np.flatnonzero(labels == c)
         if sel.size < 8:
             continue
-        # the cluster's bounding box plus the window's reach: the filters run on it alone
+        # the filters run on the cluster's bounding box alone (no texel of the cluster lies outside it)
         y0, y1 = ty[sel].min(), ty[sel].max() + 1
         x0, x1 = tx[sel].min(), tx[sel].max() + 1
         zg = np.zeros((y1 - y0, x1 - x0, K))
@@ -639,26 +656,34 @@ def _denoise(z, nz, labels, seen_mask, *, half_width=None):
         zg[ty[sel] - y0, tx[sel] - x0] = z[sel]
         wg[ty[sel] - y0, tx[sel] - x0] = 1.0 / nz[sel]
         mu_g, v_g = _local_plane(zg, wg, h)
-        mu, vmu = mu_g[ty[sel] - y0, tx[sel] - x0], v_g[ty[sel] - y0, tx[sel] - x0]
-        fit = np.all(np.isfinite(mu) & np.isfinite(vmu), axis=1)
+        zc, nc = z[sel], nz[sel]
+        mu_t, v_t = mu_g[ty[sel] - y0, tx[sel] - x0], v_g[ty[sel] - y0, tx[sel] - x0]
+        fit = np.all(np.isfinite(mu_t) & np.isfinite(v_t), axis=1)
         if fit.sum() < 8:
             continue
-        sel, zc, nc, mu, vmu = sel[fit], z[sel[fit]], nz[sel[fit]], mu[fit], vmu[fit]
-        d = zc - mu                                  # var(d) = Σ_c + N_t + var(μ_t) (leave-one-out)
-        nv = nc + vmu
-        chi = np.sum(d ** 2 / nv, axis=1)            # robust covariance of d: its central 80 % (d has mean 0)
-        core = chi <= np.quantile(chi, 0.8)
-        dc = d[core]
-        cov = dc.T @ dc / max(core.sum() - 1, 1) - np.diag(np.mean(nv[core], axis=0))
-        # the central 80 % under-states the spread of a Gaussian by ≈ 0.6 per dimension in variance; a colour
-        # region's variation about its local plane is small, so keeping the under-statement is the conservative
-        # side of shrinkage
-        evals, evecs = np.linalg.eigh(0.5 * (cov + cov.T))
-        Sigma = (evecs * np.maximum(evals, 0.0)) @ evecs.T + 1e-12 * np.eye(K)
-        chi_all = np.sum(d ** 2 / (nv + np.diag(Sigma)[None, :]), axis=1)
+        # level 1: the cluster's robust mean μ_c (as a region's colour)
+        mu_c = np.median(zc, axis=0)
+        for _ in range(2):                           # drop the far tail, re-estimate
+            chi = np.sum((zc - mu_c) ** 2 / nc, axis=1)
+            core = chi <= np.quantile(chi, 0.8)
+            w = 1.0 / nc[core]
+            mu_c = np.sum(w * zc[core], axis=0) / np.sum(w, axis=0)
+        # level 2: the local planes scatter about μ_c by the cluster's smooth variation Σ_g plus their own
+        # variance V_t; each plane moves to its posterior mean. A uniform region (Σ_g ≈ 0) thus gets μ_c, also
+        # where a highlight's residue bends the planes locally; a gradient (Σ_g ≫ V_t) keeps its planes.
+        # Texels without a plane (no other texel of the cluster in the window) take the prior, μ_c and Σ_g.
+        mu_t[~fit], v_t[~fit] = mu_c, 1e6
+        Sigma_g = _robust_excess_cov(mu_t[fit] - mu_c, v_t[fit])
+        Vt = v_t[:, :, None] * np.eye(K)[None]
+        G = np.linalg.solve(Sigma_g[None] + Vt, np.broadcast_to(Sigma_g, Vt.shape)).transpose(0, 2, 1)
+        mu = mu_c + np.einsum("tij,tj->ti", G, mu_t - mu_c)           # Σ_g (Σ_g + V_t)⁻¹ (μ_t − μ_c)
+        V = Sigma_g[None] - np.einsum("tij,jk->tik", G, Sigma_g)     # its posterior covariance
+        # level 3: the texel about its plane, variation Σ_c, noise N_t; a texel far from its plane keeps its value
+        d = zc - mu
+        Sigma = _robust_excess_cov(d, nc + np.diagonal(V, axis1=1, axis2=2))
+        chi_all = np.sum(d ** 2 / (nc + np.diagonal(V, axis1=1, axis2=2) + np.diag(Sigma)[None, :]), axis=1)
         inlier = chi_all <= OUTLIER_CHI2
-        # prior of the texel's true log colour: N(μ_t, Σ_c + V_t), V_t = var(μ_t); observation z_t with noise N_t
-        P = Sigma[None, :, :] + vmu[:, :, None] * np.eye(K)[None]
+        P = Sigma[None] + V                          # prior of the texel's true log colour: N(μ, Σ_c + V)
         Nt = nc[:, :, None] * np.eye(K)[None]
         gain = np.linalg.solve(P + Nt, d[:, :, None])[:, :, 0]
         post = mu + np.einsum("tij,tj->ti", P, gain)
