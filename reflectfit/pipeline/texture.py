@@ -92,7 +92,7 @@ from ..forward.scene import object_initial_guess, reference_luminance, scene_ill
 from ..spectra import GRID_NM, Spectrum, luminance
 
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for", "BLOCK_PX", "AFFINE", "WEIGHTED",
-           "Y_ITERATIONS", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2", "DENOISE_HALF_WIDTH",
+           "Y_ITERATIONS", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2", "DENOISE_HALF_WIDTH", "DENOISE_FLOOR",
            "SPECTRAL_CENTRES",
            "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
 
@@ -125,6 +125,11 @@ OUTLIER_CHI2 = 22.5
 #: lowers the gain (benchmarks/RESULTS_textures.md). A linear ramp is followed exactly; a wider window averages
 #: more but bends more with a gradient's curvature and reaches further across gaps.
 DENOISE_HALF_WIDTH = 6
+#: Smooth variation of a colour cluster (log units, per principal direction of its local planes' scatter) that
+#: step 6 does not keep: below it a cluster is taken as uniform and its texels go to its mean colour. The planes of
+#: the uniform regions of the dev case two-sharp scatter by 0.002-0.003 beyond their noise (the shading model's
+#: residue, e.g. near the highlight), a gradient's bands by 0.04-0.10 (benchmarks/RESULTS_textures.md).
+DENOISE_FLOOR = 0.005
 #: Colour centres at which the Wiener reflectance estimate is made.
 SPECTRAL_CENTRES = 48
 #: Texels per median pixel footprint along each of u and v (``--texture-size`` overrides). 2 places a sharp
@@ -604,13 +609,14 @@ def _local_plane(zg, wg, h):
     return mu, var
 
 
-def _robust_excess_cov(d, nv):
+def _robust_excess_cov(d, nv, floor=0.0):
     """Covariance of deviations d (N, K) in excess of their noise variances nv (N, K): Σ w (d dᵀ − diag nv) / Σ w
     over their central 80 % (χ² in noise units), w = 1 / (mean over bands of nv), clipped to be positive
     semi-definite. Unbiased for any weights when E[d dᵀ] = Σ + diag nv; the weights keep a few very noisy texels (at
     the limb, at a window's edge) from dominating the noise term. The central 80 % under-states a Gaussian's spread
     by ≈ 0.6 per dimension in variance; a colour region's variation is small, so keeping the under-statement is the
-    conservative side of shrinkage."""
+    conservative side of shrinkage. ``floor`` (log units) is removed from every principal standard deviation as
+    well (variance floor²): a variation that small is not told apart from the estimate's systematic error."""
     K = d.shape[1]
     chi = np.sum(d ** 2 / nv, axis=1)
     core = chi <= np.quantile(chi, 0.8)
@@ -618,7 +624,7 @@ def _robust_excess_cov(d, nv):
     w = 1.0 / np.mean(nvc, axis=1)
     cov = (dc * w[:, None]).T @ dc / np.sum(w) - np.diag(w @ nvc / np.sum(w))
     evals, evecs = np.linalg.eigh(0.5 * (cov + cov.T))
-    return (evecs * np.maximum(evals, 0.0)) @ evecs.T + 1e-12 * np.eye(K)
+    return (evecs * np.maximum(evals - floor ** 2, 0.0)) @ evecs.T + 1e-12 * np.eye(K)
 
 
 def _denoise(z, nz, labels, seen_mask, *, half_width=None):
@@ -673,7 +679,7 @@ def _denoise(z, nz, labels, seen_mask, *, half_width=None):
         # where a highlight's residue bends the planes locally; a gradient (Σ_g ≫ V_t) keeps its planes.
         # Texels without a plane (no other texel of the cluster in the window) take the prior, μ_c and Σ_g.
         mu_t[~fit], v_t[~fit] = mu_c, 1e6
-        Sigma_g = _robust_excess_cov(mu_t[fit] - mu_c, v_t[fit])
+        Sigma_g = _robust_excess_cov(mu_t[fit] - mu_c, v_t[fit], floor=DENOISE_FLOOR)
         Vt = v_t[:, :, None] * np.eye(K)[None]
         G = np.linalg.solve(Sigma_g[None] + Vt, np.broadcast_to(Sigma_g, Vt.shape)).transpose(0, 2, 1)
         mu = mu_c + np.einsum("tij,tj->ti", G, mu_t - mu_c)           # Σ_g (Σ_g + V_t)⁻¹ (μ_t − μ_c)
