@@ -39,17 +39,23 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    most 1. The texture size follows the capture's footprint on the
    surface (:func:`texture_size_for`: :data:`TEXELS_PER_FOOTPRINT` texels per median pixel footprint along u and
    along v) or is given.
-6. **denoising** (empirical Bayes, local) — per merged colour cluster c, each texel's log x_t is compared with
-   μ_t, the inverse-variance weighted local plane (1, Δv, Δu) fitted to the *other* texels of the same cluster in
-   the (2h+1) × (2h+1) texel window around it (h = :data:`DENOISE_HALF_WIDTH`; separable ``scipy.ndimage``
-   window sums of the weighted moments, a thousandth-texel² ridge on the slopes). Its deviation d_t = z_t − μ_t
-   scatters by the cluster's true variation about the plane Σ_c, the texel's noise N_t and the plane's variance
-   V_t; Σ_c is the robust (central 80 %) covariance of d minus the mean N_t + V_t, and each texel moves to the
-   posterior mean μ_t + (Σ_c + V_t)(Σ_c + V_t + N_t)⁻¹ d_t. A uniform region (Σ_c ≈ 0) thus gets its local mean
-   colour (the plane of a full window averages 168 texels), a smooth gradient — which k-means cuts into several
-   clusters — keeps its ramp, since a plane follows it up to its curvature (a mean over the whole cluster would
-   pull each band of it towards the band's centre), and a texel far from its plane (χ² with K
-   degrees of freedom above :data:`OUTLIER_CHI2`, e.g. on a boundary) keeps its value.
+6. **denoising** (empirical Bayes in two levels, spatially local) — per merged colour cluster, with z_t = log x_t
+   and N_t its noise variance:
+   a. *local plane*: μ_t, the inverse-variance weighted plane (1, Δv, Δu) fitted to the *other* texels of the
+      same cluster in the (2h+1) × (2h+1) texel window around t (h = :data:`DENOISE_HALF_WIDTH`; separable
+      ``scipy.ndimage`` window sums of the weighted moments, a thousandth-texel² ridge on the slopes), and its
+      variance V_t;
+   b. *planes towards the cluster's mean*: the planes scatter about the cluster's robust mean μ_c by its smooth
+      variation Σ_g plus V_t; Σ_g is their robust excess covariance (:func:`_robust_excess_cov`, less
+      :data:`DENOISE_FLOOR` per principal direction) and each plane moves to its posterior mean
+      μ̃_t = μ_c + Σ_g (Σ_g + V_t)⁻¹ (μ_t − μ_c), with posterior covariance Ṽ_t;
+   c. *texels towards their plane*: d_t = z_t − μ̃_t scatters by the texel-scale variation Σ_c plus N_t + Ṽ_t;
+      Σ_c is the robust excess covariance of d, and each texel moves to μ̃_t + (Σ_c + Ṽ_t)(Σ_c + Ṽ_t + N_t)⁻¹ d_t.
+   A uniform region (Σ_g ≈ 0, Σ_c ≈ 0) thus gets its mean colour μ_c, also where a highlight's residue bends the
+   planes locally; a smooth gradient — which k-means cuts into several clusters, each a band of the ramp — has
+   Σ_g ≫ V_t and keeps its planes, which follow a ramp up to its curvature (shrinking towards the band's mean
+   alone would pull each band flat); a texel far from its plane (χ² with K degrees of freedom above
+   :data:`OUTLIER_CHI2`, e.g. on a boundary) keeps its value.
 7. **spectra** — E(λ) from y (:func:`reflectfit.spectral.illuminant.estimate_illuminant`, scaled as the uniform pipeline does). S(λ)
    per texel: the texel colours are quantised (k-means, :data:`SPECTRAL_CENTRES` centres in log x), the
    locally weighted Wiener estimate :func:`reflectfit.spectral.reflectance.estimate_reflectance` is made at each centre, and each
@@ -93,6 +99,7 @@ from ..spectra import GRID_NM, Spectrum, luminance
 
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for", "BLOCK_PX", "AFFINE", "WEIGHTED",
            "Y_ITERATIONS", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2", "DENOISE_HALF_WIDTH", "DENOISE_FLOOR",
+           "DENOISE_INTERFACE_MAX",
            "SPECTRAL_CENTRES",
            "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
 
@@ -119,17 +126,21 @@ ROBUST_CHI2 = 3.0
 #: A texel whose χ² (K degrees of freedom) from its cluster exceeds this is not denoised (0.999 quantile, K = 6).
 OUTLIER_CHI2 = 22.5
 #: Half-width (texels) of the window over which step 6 fits each texel's local plane from the other texels of its
-#: colour cluster: 6, a 13 × 13 window. A full window averages 168 other texels, so independent texel noise falls
-#: about 13× inside a region and still 5× over a whole region including its truncated edge windows
-#: (tests/test_texture_denoise.py); the texels' real noise is correlated through the pixels they share, which
-#: lowers the gain (benchmarks/RESULTS_textures.md). A linear ramp is followed exactly; a wider window averages
-#: more but bends more with a gradient's curvature and reaches further across gaps.
+#: colour cluster: 6, a 13 × 13 window. A full window averages 168 other texels, so on a gradient the planes carry
+#: about a thirteenth of one texel's independent noise inside a region (more in the truncated windows at its edges;
+#: tests/test_texture_denoise.py bounds both); a linear ramp is followed exactly. A wider window averages more but
+#: bends more with a gradient's curvature and reaches further across gaps.
 DENOISE_HALF_WIDTH = 6
 #: Smooth variation of a colour cluster (log units, per principal direction of its local planes' scatter) that
 #: step 6 does not keep: below it a cluster is taken as uniform and its texels go to its mean colour. The planes of
 #: the uniform regions of the dev case two-sharp scatter by 0.002-0.003 beyond their noise (the shading model's
 #: residue, e.g. near the highlight), a gradient's bands by 0.04-0.10 (benchmarks/RESULTS_textures.md).
 DENOISE_FLOOR = 0.005
+#: In the alternation of texels and y (step 6b) the local planes of step 6 leave out texels whose pixels' signal is
+#: more than this share interface reflection (B Σy over B Σy + A Σx): their body values are made with the current y
+#: and would hand its error back to the next y. So the body under a highlight is predicted from the body around it
+#: (or, where the window holds none, from its cluster's mean). The final texture's planes use every texel.
+DENOISE_INTERFACE_MAX = 0.05
 #: Colour centres at which the Wiener reflectance estimate is made.
 SPECTRAL_CENTRES = 48
 #: Texels per median pixel footprint along each of u and v (``--texture-size`` overrides). 2 places a sharp
@@ -523,9 +534,11 @@ class _Footprints:
         return self.F @ np.nan_to_num(texel_x)
 
 
-def _texels(footprints, xs, vs, size, centres, *, deconvolve=True):
+def _texels(footprints, xs, vs, size, centres, *, deconvolve=True, interface=None):
     """Pooled, deconvolved and denoised texel body values (steps 5–6) from each capture's pixel body values
-    ``xs`` and variances ``vs`` (lists of (N_c, K), the pixels of ``footprints``): (texel_x (T, K) with NaN where
+    ``xs`` and variances ``vs`` (lists of (N_c, K), the pixels of ``footprints``; ``interface``, optional, a list of
+    each pixel's interface share (N_c,): texels above :data:`DENOISE_INTERFACE_MAX` are left out of the denoising's
+    local planes): (texel_x (T, K) with NaN where
     unseen, seen mask (T,), seen fraction (T,), log-noise variances of the seen texels, band-noise variances of
     the seen texels before denoising)."""
     Wt, Ht = size
@@ -557,7 +570,14 @@ def _texels(footprints, xs, vs, size, centres, *, deconvolve=True):
     z = np.log(xt)
     nz = vt / xt ** 2
     labels = np.argmin(np.sum((z[:, None, :] - centres[None, :, :]) ** 2, axis=2), axis=1)
-    texel_x[has] = np.exp(_denoise(z, nz, labels, has.reshape(Ht, Wt)))
+    exclude = None
+    if interface is not None:
+        num, den = np.zeros(T), np.zeros(T)
+        for fp, s_c in zip(footprints, interface):
+            num += fp.FT @ s_c
+            den += fp.FT @ np.ones_like(s_c)
+        exclude = (num / np.maximum(den, 1e-300))[has] > DENOISE_INTERFACE_MAX
+    texel_x[has] = np.exp(_denoise(z, nz, labels, has.reshape(Ht, Wt), exclude=exclude))
     return texel_x, has, seen, nz, vt
 
 
@@ -627,8 +647,9 @@ def _robust_excess_cov(d, nv, floor=0.0):
     return (evecs * np.maximum(evals - floor ** 2, 0.0)) @ evecs.T + 1e-12 * np.eye(K)
 
 
-def _denoise(z, nz, labels, seen_mask, *, half_width=None):
-    """Empirical-Bayes shrinkage of texel log colours towards a local linear fit over their own colour cluster.
+def _denoise(z, nz, labels, seen_mask, *, half_width=None, exclude=None):
+    """Empirical-Bayes shrinkage of texel log colours towards their local plane, and of the plane towards their colour
+    cluster's mean (step 6 of the module docstring).
 
     Parameters
     ----------
@@ -642,8 +663,10 @@ def _denoise(z, nz, labels, seen_mask, *, half_width=None):
         Which texels of the texture grid the rows of ``z`` are.
     half_width : int, optional
         Window half-width in texels (default :data:`DENOISE_HALF_WIDTH`).
+    exclude : array of bool (T,), optional
+        Texels left out of every local plane (they are still denoised, towards the plane of the others).
 
-    Returns the denoised log colours, shape (T, K); step 6 of the module docstring."""
+    Returns the denoised log colours, shape (T, K)."""
     h = DENOISE_HALF_WIDTH if half_width is None else int(half_width)
     out = z.copy()
     T, K = z.shape
@@ -660,7 +683,7 @@ def _denoise(z, nz, labels, seen_mask, *, half_width=None):
         zg = np.zeros((y1 - y0, x1 - x0, K))
         wg = np.zeros_like(zg)
         zg[ty[sel] - y0, tx[sel] - x0] = z[sel]
-        wg[ty[sel] - y0, tx[sel] - x0] = 1.0 / nz[sel]
+        wg[ty[sel] - y0, tx[sel] - x0] = 1.0 / nz[sel] * (1.0 if exclude is None else ~exclude[sel, None])
         mu_g, v_g = _local_plane(zg, wg, h)
         zc, nc = z[sel], nz[sel]
         mu_t, v_t = mu_g[ty[sel] - y0, tx[sel] - x0], v_g[ty[sel] - y0, tx[sel] - x0]
@@ -1089,7 +1112,12 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         xp = (fit.M - B[:, None] * y[None, :]) / np.maximum(A, 1e-300)[:, None]
         xs_c = [xp[offsets[c]:offsets[c + 1]][u] for c, u in enumerate(sel_c)]
         last = it == Y_ITERATIONS or not gamma_ok
-        texel_x, has, seen, nz, vt = _texels(footprints, xs_c, vs, size, centres, deconvolve=last)
+        share_c = None
+        if not last:                                 # interface share of each pixel's signal (DENOISE_INTERFACE_MAX)
+            share = B * np.sum(y) / np.maximum(B * np.sum(y) + A * np.sum(np.maximum(xp, 0.0), axis=1), 1e-300)
+            share_c = [share[offsets[c]:offsets[c + 1]][u] for c, u in enumerate(sel_c)]
+        texel_x, has, seen, nz, vt = _texels(footprints, xs_c, vs, size, centres, deconvolve=last,
+                                             interface=share_c)
         if last:
             break
         # y from the highlights with every pixel's body colour predicted by its denoised texels (the regions'
