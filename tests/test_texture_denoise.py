@@ -71,3 +71,24 @@ def test_unseen_texels_and_a_boundary_outlier():
     np.testing.assert_array_equal(out[500], z[500])
     rest = np.arange(n) != 500
     assert np.std(out[rest] - truth[rest]) < np.std(z[rest] - truth[rest]) / 5
+
+
+def test_excluded_texels_do_not_bend_their_neighbours_planes():
+    # a ramp with a 6 × 6 patch raised by 0.1 (a highlight's residue in the texels' body values). Left out of the
+    # planes (``exclude``), it no longer pulls the texels around it: their mean error (over the 15 × 15 ring round
+    # the patch and the bands) stays below SIGMA / 10, while with the patch kept it is above 0.006 (measured
+    # 0.001-0.002 and 0.008-0.010 over six noise seeds)
+    H = W = 48
+    rows = np.repeat(np.arange(H), W).astype(float)
+    cols = np.tile(np.arange(W), H).astype(float)
+    truth = np.column_stack([0.01 * rows * (1 - 2 * k / (K - 1)) for k in range(K)]) - 1.0
+    patch = (np.abs(rows - 24) < 3) & (np.abs(cols - 24) < 3)
+    ring = ~patch & (np.abs(rows - 24) < 8) & (np.abs(cols - 24) < 8)
+    z, nz = _noisy(truth + 0.1 * patch[:, None], 3)
+    labels = np.zeros(H * W, int)
+    bias = {}
+    for key, exclude in (("kept", None), ("left out", patch)):
+        out = _denoise(z, nz, labels, np.ones((H, W), bool), exclude=exclude)
+        bias[key] = np.mean(out[ring] - truth[ring])
+    assert abs(bias["left out"]) < SIGMA / 10, bias
+    assert bias["kept"] > 0.006, bias                          # the test sees the effect it guards against
