@@ -56,6 +56,10 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    Σ_g ≫ V_t and keeps its planes, which follow a ramp up to its curvature (shrinking towards the band's mean
    alone would pull each band flat); a texel far from its plane (χ² with K degrees of freedom above
    :data:`OUTLIER_CHI2`, e.g. on a boundary) keeps its value.
+   (6b) Steps 5–6 alternate :data:`Y_ITERATIONS` times with y = Σ B (m − A x̂) / Σ B², x̂ each pixel's view of the
+   denoised texels; in these passes the planes leave out texels whose signal is more than
+   :data:`DENOISE_INTERFACE_MAX` interface, so that the body under a highlight is predicted from the body around it
+   rather than from values made with the current y.
 7. **spectra** — E(λ) from y (:func:`reflectfit.spectral.illuminant.estimate_illuminant`, scaled as the uniform pipeline does). S(λ)
    per texel: the texel colours are quantised (k-means, :data:`SPECTRAL_CENTRES` centres in log x), the
    locally weighted Wiener estimate :func:`reflectfit.spectral.reflectance.estimate_reflectance` is made at each centre, and each
