@@ -68,7 +68,7 @@ CASES = [
     # added after the method was fixed (2026-12-17), run once each: patterns and colours nobody had looked at
     ("checker-3", "checker", ["magenta", "yellow green", "neutral 8 (.23 D)"], 0.0, "fresh"),
     ("lines-thin", "lines", ["white 9.5 (.05 D)", "purplish blue"], 0.0, "fresh"),
-    ("gradient-v", "gradient", ["blue sky", "orange"], 0.0, "fresh"),
+    ("gradient-v", "gradient", ["blue sky", "orange"], 0.0, "fresh"),   # shaped step 6 since: no longer fresh
     ("three-saturated", "three", ["VS15", "VS8", "TCS12"], 0.0, "fresh"),
     ("cylinder-checker", "checker", ["red", "cyan", "neutral 5 (.70 D)"], 0.0, "fresh", "painted_cylinder.xml"),
 ]
