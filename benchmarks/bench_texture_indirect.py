@@ -12,9 +12,12 @@ the light moved and in the capture view under CIE A; the estimate's time and the
 Rows: ``interreflections`` — the capture and the estimate with the scene's integrator; ``direct only`` — the same
 object rendered and estimated with ``max_depth`` 2 (no interreflections: the bias's reference); with
 ``--correct`` also ``corrected`` — the first row's capture estimated with the indirect-light correction
-(``estimate_texture(..., indirect_iterations=N)``; 0 is the uncorrected estimate).
+(``estimate_texture(..., indirect_iterations=N)``; 0 is the uncorrected estimate). With ``--refine`` every estimate
+also has the Dr.Jit texture refinement (``estimate_texture(..., refine_texture=True)``, the command's default), and
+the row adds the refinement's seconds, whether it was accepted and the ``max_depth`` its renders used. With
+``--save DIR`` each capture is written there (``<case>_<depth>.exr`` and its scene) for ``reflectfit estimate``.
 
-    python benchmarks/bench_texture_indirect.py [--size W H] [--cases a,b] [--correct]
+    python benchmarks/bench_texture_indirect.py [--size W H] [--cases a,b] [--correct] [--refine] [--save DIR]
 """
 
 import argparse
@@ -81,7 +84,7 @@ def metrics(p, truth, pattern, colours, views, r_true, cam):
             "new_view_pct": 100 * out["new view+light"], "new_illuminant_pct": 100 * out["new illuminant A"]}
 
 
-def run_case(name, pattern, colours, tmp, *, size, correct=False, iterations=None):
+def run_case(name, pattern, colours, tmp, *, size, correct=False, iterations=None, refine=False, save=None):
     from reflectfit import painted
     from reflectfit.forward import illuminant_for, load_scene, render_bands, simulate
     from reflectfit.pipeline.texture import estimate_texture
@@ -101,23 +104,33 @@ def run_case(name, pattern, colours, tmp, *, size, correct=False, iterations=Non
             E = truth.illuminant if ill is None else illuminant_for(truth, named_illuminant(ill))
             r_true[label] = render_bands(load_scene(path, cam, truth, illuminant=E), spp=512, seed=5).astype(float)
         cap, _, info = simulate(scene, cam, truth, spp=256, seed=0, full_well=8000, read_noise=3)
+        if save is not None:
+            from reflectfit.sensors.frames import write_capture
+
+            save.mkdir(parents=True, exist_ok=True)
+            write_capture(save / f"{name}_{depth}.exr", cap)
+            scene_variant(save / f"{name}_{depth}.xml", size=size, max_depth=depth)
         variants = [(which, {})]
         if correct and depth is None:
             variants = [(which, {"indirect_iterations": 0}),
                         ("corrected", {} if iterations is None else {"indirect_iterations": iterations})]
         for label, kw in variants:
             t0 = time.perf_counter()
-            est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], **kw)
+            est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], refine_texture=refine, **kw)
             seconds = time.perf_counter() - t0
             est.params.reflectance.write(tmp / f"{name}_{label}_est.exr")
             row = {"case": name, "variant": label, **metrics(est.params, truth, pattern, colours, views, r_true, cam),
                    "seconds": seconds, "peak_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                   "indirect": est.diagnostics.get("indirect_correction")}
+                   "indirect": est.diagnostics.get("indirect_correction"),
+                   "refinement": est.diagnostics.get("texture_refinement"), "refine_s": est.timings.get("refine")}
             rows.append(row)
+            ref = row["refinement"]
+            tail = "" if ref is None else (f" {row['refine_s']:.1f} | {'yes' if ref['accepted'] else 'no'} | "
+                                           f"{(ref.get('integrators') or [{}])[0].get('max_depth')} |")
             print(f"| {name} | {label} | {row['gamma_err_pct']:+.2f} | {row['E_angle_deg']:.2f} | {row['texels']} | "
                   f"{row['dE_median']:.2f} | {row['dE_p95']:.2f} | {row['dE_top_median']:.2f} | "
                   f"{row['new_view_pct']:.2f} | {row['new_illuminant_pct']:.2f} | {seconds:.1f} | "
-                  f"{row['peak_mib']:.0f} |", flush=True)
+                  f"{row['peak_mib']:.0f} |{tail}", flush=True)
     return rows
 
 
@@ -127,6 +140,8 @@ def main(argv=None):
     ap.add_argument("--cases", default=None, help="comma-separated case names (default: all)")
     ap.add_argument("--correct", action="store_true", help="also the estimate with the indirect-light correction")
     ap.add_argument("--iterations", type=int, default=None, help="steps of the correction (default: the pipeline's)")
+    ap.add_argument("--refine", action="store_true", help="also the Dr.Jit texture refinement (the command's default)")
+    ap.add_argument("--save", type=Path, default=None, help="write each capture and its scene into this folder")
     args = ap.parse_args(argv)
     cases = [c for c in CASES if args.cases is None or c[0] in args.cases.split(",")]
     print(f"painted vase {args.size[0]}×{args.size[1]}, 256 spp, full well 8000 e-, read noise 3 e-")
@@ -136,7 +151,7 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         for name, pattern, colours in cases:
             run_case(name, pattern, colours, Path(tmp), size=tuple(args.size), correct=args.correct,
-                     iterations=args.iterations)
+                     iterations=args.iterations, refine=args.refine, save=args.save)
 
 
 if __name__ == "__main__":

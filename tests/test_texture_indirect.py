@@ -21,13 +21,13 @@ W, H = 128, 96
 COLOURS = ["moderate red", "bluish green", "yellow", "blue sky"]
 
 
-def _scene(tmp_path, max_depth=None):
+def _scene(tmp_path, max_depth=None, size=(W, H)):
     text = SCENE.read_text().replace('value="meshes/', f'value="{SCENE.parent}/meshes/') \
-        .replace('name="width" value="160"', f'name="width" value="{W}"') \
-        .replace('name="height" value="120"', f'name="height" value="{H}"')
+        .replace('name="width" value="160"', f'name="width" value="{size[0]}"') \
+        .replace('name="height" value="120"', f'name="height" value="{size[1]}"')
     if max_depth is not None:
         text = text.replace('<integer name="max_depth" value="3"/>', f'<integer name="max_depth" value="{max_depth}"/>')
-    path = tmp_path / f"vase_{max_depth}.xml"
+    path = tmp_path / f"vase_{max_depth}_{size[0]}x{size[1]}.xml"
     path.write_text(text)
     return path
 
@@ -98,3 +98,47 @@ def test_negative_iterations_are_refused_in_one_line(tmp_path):
     with pytest.raises(InputError, match="indirect_iterations -1") as e:
         estimate_texture([np.ones((H, W, 6))], [_scene(tmp_path)], default_camera(), indirect_iterations=-1)
     assert "\n" not in str(e.value)
+
+
+def test_refinement_after_the_correction_fits_the_direct_light(tmp_path, monkeypatch):
+    """After the indirect-light correction the Dr.Jit refinement fits the captures minus the interreflected light the
+    correction subtracted, rendering with the path tracer limited to direct light (``max_depth`` 2, differentiable
+    ``prb``); without a correction (``indirect_iterations=0``) it fits the captures as they are with the scene's own
+    3 bounces. A 64×48 capture, one correction step and two refinement iterations at few spp: what is checked is
+    what the refinement rendered and fitted, not its accuracy (benchmarks/RESULTS_textures.md)."""
+    from reflectfit import painted
+    from reflectfit.forward import simulate
+    from reflectfit.pipeline import texture_refine as TR
+    from reflectfit.pipeline.texture import direct_captures, estimate_texture
+    from reflectfit.sensors import default_camera
+
+    cam = default_camera()
+    tex, _ = painted.painted_texture("stripes", COLOURS, size=(256, 128))
+    truth = painted.textured_params(tmp_path / "truth.exr", tex)
+    scene = _scene(tmp_path, size=(64, 48))
+    cap, _, info = simulate(scene, cam, truth, spp=32, seed=3, full_well=8000, read_noise=3)
+    fitted = []
+    init = TR._Target.__init__
+
+    def spy(self, loaded, params, capture, *args, **kwargs):
+        fitted.append(np.array(capture, np.float64))
+        init(self, loaded, params, capture, *args, **kwargs)
+
+    monkeypatch.setattr(TR._Target, "__init__", spy)
+    quick = dict(iterations=2, spp=1, check_spp=2, reference_spp=4)
+    for steps, depth in ((1, 2), (0, 3)):
+        fitted.clear()
+        est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], sharp_edges=False,
+                               indirect_iterations=steps)
+        r = TR.refine_texture(est, [cap], cam, **quick)
+        assert r.integrators == [{"type": "prb", "max_depth": depth}], (steps, r.integrators)
+        assert r.summary()["integrators"] == r.integrators
+        assert len(fitted) == 1
+        if steps:
+            assert r.direct_captures and est.indirect_light[0] is not None
+            expected = direct_captures(est, [cap])[0]
+            assert np.array_equal(fitted[0], expected)
+            assert np.abs(fitted[0] - cap).max() > 0           # the interreflected light was taken out
+        else:
+            assert not r.direct_captures and est.indirect_light is None
+            assert np.array_equal(fitted[0], np.asarray(cap, np.float64))

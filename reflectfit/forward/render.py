@@ -10,7 +10,8 @@ convention of the colour images is :mod:`reflectfit.colorimetry`'s.
 import numpy as np
 
 from ..errors import InputError
-from .scene import distance_to_object, interreflection_depth, load_scene, reload_with_params, to_band_array
+from .scene import (DIRECT_DEPTH, distance_to_object, interreflection_depth, load_scene, reload_with_params,
+                    to_band_array)
 
 __all__ = ["render_bands", "render_indirect", "illuminant_for", "render_bands_for", "render_xyz_for",
            "render_png_for"]
@@ -53,7 +54,7 @@ def render_indirect(loaded, params, *, spp=64, seed=0):
     if interreflection_depth(loaded) is None:
         return None
     full = render_bands(reload_with_params(loaded, params), spp=spp, seed=seed)
-    direct = render_bands(reload_with_params(loaded, params, max_depth=2), spp=spp, seed=seed)
+    direct = render_bands(reload_with_params(loaded, params, max_depth=DIRECT_DEPTH), spp=spp, seed=seed)
     return full.astype(np.float64) - direct.astype(np.float64)
 
 

@@ -27,7 +27,8 @@ from .._files import require_readable
 from ..errors import InputError
 from ..spectra import GRID_NM, Spectrum, luminance
 
-__all__ = ["LoadedScene", "load_scene", "reload_with_params", "interreflection_depth", "put_params", "bsdf_xml",
+__all__ = ["LoadedScene", "load_scene", "reload_with_params", "interreflection_depth", "integrator_of", "DIRECT_DEPTH",
+           "put_params", "bsdf_xml",
            "spectrum_xml", "spectrum_dict", "load_xml", "distance_to_object", "channel_order", "to_band_array",
            "OBJECT_ID", "PATH_INTEGRATORS", "has_uv", "require_uv", "set_light_positions", "light_emitters", "INNER_ID",
            "ATTACHED_ID", "WRAPPERS", "object_initial_guess", "emitter_intensity", "reference_luminance",
@@ -583,6 +584,27 @@ def reload_with_params(loaded, params, *, differentiable=False, max_depth=None, 
 #: Integrators whose ``max_depth`` counts path segments from the camera (2: direct light only) and which render
 #: interreflections when it is larger (or −1, unbounded).
 PATH_INTEGRATORS = ("path", "prb", "volpath", "volpathmis", "prbvolpath")
+#: The ``max_depth`` of a path integrator that renders direct light only (camera → object → light), what the
+#: classical fits model (:func:`reflectfit.forward.render.render_indirect`, the texture refinement).
+DIRECT_DEPTH = 2
+
+
+def integrator_of(loaded):
+    """The scene's integrator as ``{"type": str, "max_depth": int or None}`` (``max_depth`` as the scene states it;
+    ``None`` when it states none), or ``None`` when the scene has no integrator element."""
+    root = ET.fromstring(loaded.xml)
+    for el in root:
+        if el.tag != "integrator":
+            continue
+        depth = None
+        for child in el:
+            if child.get("name") == "max_depth":
+                try:
+                    depth = int(child.get("value"))
+                except (TypeError, ValueError):
+                    depth = None
+        return {"type": el.get("type"), "max_depth": depth}
+    return None
 
 
 def interreflection_depth(loaded):

@@ -69,8 +69,8 @@ and ``batch`` decide before it runs, from the uniform fit's residual against the
     e.g. scenes/painted_vase.xml) steps 1–8 are repeated :data:`.indirect.INDIRECT_ITERATIONS` times on the
     captures minus the interreflected light of the current estimate, rendered through the ``spectral_bitmap``
     texture (:func:`.indirect.correct_indirect`, the uniform pipeline's fixed point). The sharp-boundary fit then
-    sees the same corrected captures (:func:`direct_captures`); the Dr.Jit refinement renders with the scene's own
-    integrator and so fits the captures as they are.
+    sees the same corrected captures (:func:`direct_captures`), and so does the Dr.Jit refinement (step 10), which
+    renders those scenes with direct light only (``max_depth`` 2, :mod:`.texture_refine`).
 
 Limits: the Dr.Jit refinement of the texture changes only texels on colour boundaries; one light colour E for
 all lights.
@@ -664,8 +664,8 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
         Regularise the texture towards this many material reflectances
         (:func:`.texture_materials.apply_materials`); ``None``: the free texture.
     refine_texture : bool
-        Refine the texture by differentiable rendering (:func:`.texture_refine.refine_texture`, opt-in; not
-        with ``materials``); the result's ``diagnostics["texture_refinement"]`` says whether it was accepted.
+        Refine the texture by differentiable rendering (:func:`.texture_refine.refine_texture`; off here, the
+        command's default for a textured estimate; not with ``materials``); the result's ``diagnostics["texture_refinement"]`` says whether it was accepted.
     refine_options : dict, optional
         Keywords for :func:`.texture_refine.refine_texture` (iterations, spp, seed, ...).
     sharp_edges : bool, optional

@@ -1,4 +1,6 @@
-"""Dr.Jit refinement of a reflectance texture through the renderer (opt-in: ``estimate --textured --refine-texture``).
+"""Dr.Jit refinement of a reflectance texture through the renderer (``estimate --refine-texture``, on by default for
+a textured estimate; ``estimate_texture(..., refine_texture=True)`` or :func:`.texture.apply_texture_refinement` in
+Python).
 
 Defines :class:`TextureRefineResult`, :func:`refine_texture`, :func:`texture_basis` and the constants of the method.
 
@@ -7,6 +9,14 @@ sharp colour boundary is held blurred over about one pixel footprint. The render
 footprint (box filter, sub-pixel samples) through the same ``spectral_bitmap`` texture and ``torrance_sparrow`` BSDF
 that render the result, so fitting the texture to the capture *through the renderer* can undo that blur where the
 data support it. The geometry (α, β, γ, n) and E(λ) are held at the classical estimate.
+
+Interreflections: when the estimate's indirect-light correction ran (step 11 of :mod:`.texture`, a scene whose
+integrator renders interreflections), the classical texture models the captures minus the interreflected light it
+found (:func:`.texture.direct_captures`). The refinement fits the same corrected captures, and renders those scenes
+with the path tracer limited to direct light (``max_depth`` :data:`reflectfit.forward.scene.DIRECT_DEPTH`, as the
+direct render of :func:`reflectfit.forward.render_indirect`): the model and the data are then the direct light
+alone, and every render costs what it costs on a direct-lit scene. The interreflected light is held at the
+classical texture's (its change with a boundary texel's colour is a small part of a small part of the signal).
 
 Parameterisation
 ----------------
@@ -132,6 +142,13 @@ class TextureRefineResult:
         Texels optimised (boundary texels seen at least :data:`SEEN_MIN`).
     step_scale : float
         1/κ of :func:`_curvature_step`.
+    integrators : list of dict
+        Per capture, the integrator the refinement rendered with (:func:`reflectfit.forward.scene.integrator_of`:
+        ``prb`` for a path tracer; ``max_depth`` :data:`reflectfit.forward.scene.DIRECT_DEPTH` after an
+        indirect-light correction).
+    direct_captures : bool
+        Whether the captures were fitted minus the interreflected light the estimate's indirect-light correction
+        subtracted (:func:`.texture.direct_captures`).
     """
 
     texture: object
@@ -147,13 +164,16 @@ class TextureRefineResult:
     ridge: float = 0.0
     refined_texels: int = 0
     step_scale: float = 1.0
+    integrators: list = field(default_factory=list)
+    direct_captures: bool = False
 
     def summary(self):
         """A dict for params.json's diagnostics and the report."""
         return {"accepted": bool(self.accepted), "iterations": self.iterations, "spp": self.spp,
                 "check_spp": self.check_spp, "components": self.components, "ridge": self.ridge,
                 "refined_texels": self.refined_texels, "seconds": round(float(self.seconds), 2),
-                "check_chi2_per_value": self.check,
+                "check_chi2_per_value": self.check, "integrators": self.integrators,
+                "direct_captures": bool(self.direct_captures),
                 "loss_first_last": [float(self.loss_history[0]), float(self.loss_history[-1])]
                 if self.loss_history else []}
 
@@ -189,13 +209,14 @@ def texture_basis(texture, components=COMPONENTS):
 class _Target:
     """One capture: its scene loaded with the classical texture, the keys, the data, weights and pixel sets."""
 
-    def __init__(self, loaded, params, capture, camera, geometry, rows, noise, rng):
+    def __init__(self, loaded, params, capture, camera, geometry, rows, noise, rng, *, max_depth=None):
         import drjit as dr
         import mitsuba as mi
 
-        from ..forward.scene import channel_order, reload_with_params
+        from ..forward.scene import channel_order, integrator_of, reload_with_params
 
-        self.loaded = reload_with_params(loaded, params, differentiable=True)
+        self.loaded = reload_with_params(loaded, params, differentiable=True, max_depth=max_depth)
+        self.integrator = integrator_of(self.loaded)
         mi.render(self.loaded.scene, spp=1)               # prepares the film (its channel order)
         self.params = mi.traverse(self.loaded.scene)
         key = self.loaded.object_keys(self.params).get("reflectance") or ""
@@ -451,7 +472,9 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
     estimate : TextureEstimate
         The classical estimate (:func:`.texture.estimate_texture`); its α, β, γ, n and E are held.
     captures : list of arrays of shape (H, W, K)
-        The captures it was estimated from (band values in the camera's band order).
+        The captures it was estimated from (band values in the camera's band order). When the estimate's
+        indirect-light correction ran (``estimate.indirect_light``), the interreflected light it subtracted is
+        subtracted here too and those scenes are rendered with direct light only (module docstring).
     camera : reflectfit.sensors.Camera
     iterations : int
         Gradient-descent iterations (0: only the check, which then keeps the classical texture).
@@ -482,8 +505,9 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
     import drjit as dr
     import mitsuba as mi
 
+    from ..forward.scene import DIRECT_DEPTH
     from ..textures import ReflectanceTexture
-    from .texture import _fill_unseen
+    from .texture import _fill_unseen, direct_captures
 
     if getattr(estimate.params, "textured", False) is False:
         raise InputError("the texture refinement needs a textured estimate (a reflectance texture)")
@@ -504,6 +528,8 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
         raise InputError("no texel of the texture is seen: nothing to refine")
     basis = texture_basis(tex0, components)
     rng = np.random.default_rng(int(seed) + 7)
+    result = TextureRefineResult(texture=tex0, iterations=int(iterations), spp=int(spp), check_spp=int(check_spp),
+                                 components=int(basis.shape[1]), ridge=float(ridge))
     with tempfile.TemporaryDirectory(prefix="reflectfit-texrefine-") as tmp:
         # the scenes load the classical texture from a file (the plugin's only input); its data is then replaced
         # through mi.traverse at every iteration
@@ -514,8 +540,15 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
 
             params = copy.copy(params)
             params.reflectance = tex_file
-        targets = [_Target(s, params, c, camera, g, r, estimate.noise, rng)
-                   for s, c, g, r in zip(estimate.scenes, captures, estimate.geometry, estimate.rows)]
+        # after an indirect-light correction the direct-light model is fitted to the captures minus the light it
+        # found interreflected, so the interreflecting scenes are rendered with direct light only
+        indirect = getattr(estimate, "indirect_light", None) or [None] * len(captures)
+        captures = direct_captures(estimate, captures)
+        targets = [_Target(s, params, c, camera, g, r, estimate.noise, rng,
+                           max_depth=None if ind is None else DIRECT_DEPTH)
+                   for s, c, g, r, ind in zip(estimate.scenes, captures, estimate.geometry, estimate.rows, indirect)]
+        result.integrators = [t.integrator for t in targets]
+        result.direct_captures = any(ind is not None for ind in indirect)
         well_seen = np.asarray(tex0.seen) >= SEEN_MIN
         active = (boundary_texels(estimate.texel_x, estimate.texel_var, seen_mask) if boundary_only
                   else seen_mask) & well_seen
@@ -540,9 +573,7 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
                 out["held_out"].append(h / n_held)
             return out
 
-        result = TextureRefineResult(texture=tex0, iterations=int(iterations), spp=int(spp),
-                                     check_spp=int(check_spp), components=int(basis.shape[1]), ridge=float(ridge),
-                                     refined_texels=int(active.sum()))
+        result.refined_texels = int(active.sum())
         if progress:
             progress(0.0, "check renders (classical)")
         for ti, t in enumerate(targets):
