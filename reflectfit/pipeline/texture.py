@@ -665,7 +665,8 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
         (:func:`.texture_materials.apply_materials`); ``None``: the free texture.
     refine_texture : bool
         Refine the texture by differentiable rendering (:func:`.texture_refine.refine_texture`; off here, the
-        command's default for a textured estimate; not with ``materials``); the result's ``diagnostics["texture_refinement"]`` says whether it was accepted.
+        command's default for a textured estimate; not with ``materials``); the result's
+        ``diagnostics["texture_refinement"]`` says whether it was accepted.
     refine_options : dict, optional
         Keywords for :func:`.texture_refine.refine_texture` (iterations, spp, seed, ...).
     sharp_edges : bool, optional
