@@ -105,10 +105,10 @@ def run_case(name, pattern, colours, tmp, *, size, correct=False, iterations=Non
             r_true[label] = render_bands(load_scene(path, cam, truth, illuminant=E), spp=512, seed=5).astype(float)
         cap, _, info = simulate(scene, cam, truth, spp=256, seed=0, full_well=8000, read_noise=3)
         if save is not None:
-            from reflectfit.sensors.frames import write_capture
+            from reflectfit.sensors.exr import write_exr
 
             save.mkdir(parents=True, exist_ok=True)
-            write_capture(save / f"{name}_{depth}.exr", cap)
+            write_exr(save / f"{name}_{depth}.exr", cap, cam.band_names)
             scene_variant(save / f"{name}_{depth}.xml", size=size, max_depth=depth)
         variants = [(which, {})]
         if correct and depth is None:
