@@ -103,6 +103,11 @@ Y_ITERATIONS = 3
 #: raise the texels' ΔE00 95th percentile (0.2–1.3 → 1.1–2.1), and on 96×72 captures the median too (two colours:
 #: 0.55 → 1.13): it amplifies the texels' noise, which the denoising's noise model does not know.
 DECONV_ITERATIONS = 0
+#: Where γ and y come from: ``"blocks"`` — the block/colour segment fit (step 2), and the level fit (step 2b)
+#: only when that finds no highlight; ``"level"`` — the level fit whenever it finds one.
+HIGHLIGHT_FIT = "blocks"
+#: Robust reweightings of the level fit of the highlight (step 2b), as for the block fit.
+LEVEL_ITERATIONS = 2
 #: Colour clusters tried by k-means before merging.
 MAX_COLOURS = 12
 #: Clusters whose centres differ by less than this many pixel-noise standard deviations (RMS over bands of the
@@ -387,6 +392,41 @@ def _gamma_stderr(fit, seg, w, gamma, n, sigma2):
     return gamma * math.sqrt(sigma2 / curv)
 
 
+def _level_fit(fit, lit, noise, *, gamma0, n0, fit_n=False, warm=None):
+    """The highlight as a level excess over a rigid body model (step 2b): segments are the pixels' chromaticity
+    clusters over the whole surface (log of the raw body ratio m/A minus its mean over bands, so that the brighter
+    pixels of a highlight on any body, a neutral one included, stay in their region's cluster), each with one
+    constant x; γ and y by the same variable projection, with robust weights (:data:`LEVEL_ITERATIONS`).
+
+    The block segments' affine bodies follow most of a lobe that is wide against a block (on the benchmark
+    spheres, γ = 0.12 rad, ≈ 99.7 % of Σ B² lies in their span), so y rests on the lobe's curvature inside the
+    blocks, and a misfit there (a thin line through the highlight) can turn it negative. Here the lobe is seen
+    against the body of its whole region, from which the pixels outside the lobe fix the body level.
+
+    Returns (γ, n, x (N, K), y (K,), r (N, K), B (N,), seg (N,), w (N,))."""
+    A = fit.A
+    xr = fit.M / np.maximum(A, 1e-300)[:, None]
+    logx = np.log(np.maximum(xr, 1e-6 * np.max(np.abs(xr))))
+    chrom = logx - logx.mean(axis=1, keepdims=True)
+    var_x = (noise[0] * np.maximum(fit.M, 0) + noise[1]) / np.maximum(A, 1e-300)[:, None] ** 2
+    sig = np.sqrt(var_x) / np.maximum(np.abs(xr), 1e-300)
+    bright = lit & (A >= np.quantile(A[lit], 0.3))
+    sigma_log = np.median(sig[bright], axis=0) if bright.any() else np.median(sig, axis=0)
+    _, labels = _colour_clusters(chrom, np.maximum(sigma_log, 1e-4), bright)
+    seg = _relabel(labels)
+    D, fit.D = fit.D, None                       # one constant body per cluster
+    try:
+        w = lit.astype(float)
+        gamma = warm
+        for _ in range(LEVEL_ITERATIONS):
+            gamma, n, x, y, r, B = fit.fit(seg, w, gamma0=gamma0, n0=n0, fit_n=fit_n, warm=gamma)
+            nz = _noise_model(fit.M[w > 0], r[w > 0], seg[w > 0])
+            w = lit * _robust_weights(r, fit.M, seg, nz) * _precision(fit.M, nz)
+    finally:
+        fit.D = D
+    return gamma, n, x, y, r, B, seg, w
+
+
 # -- colours ---------------------------------------------------------------------------------------------------
 def _kmeans(data, k, seed=0, weights=None):
     import warnings
@@ -660,6 +700,10 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
         Names for messages.
     illuminant_exclude : iterable of str, optional
         Passed to :func:`reflectfit.spectral.illuminant.estimate_illuminant`.
+    illuminant : Spectrum, optional
+        The illuminant's relative SPD (``estimate --illuminant SPD.csv|NAME``), as in the uniform pipeline: only its
+        scale is estimated, from the highlight if one is seen (else the scene file's point-emitter luminance,
+        β = 0). Without it and without a highlight, E is the scene file's emitter, with a warning.
     materials : int, optional
         Regularise the texture towards this many material reflectances
         (:func:`.texture_materials.apply_materials`); ``None``: the free texture.
@@ -809,7 +853,7 @@ def apply_texture_refinement(result, captures, camera, *, progress=None, **optio
 
 
 def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, valid=None, texture_size=None,
-                      progress=None, capture_names=None, illuminant_exclude=None):
+                      progress=None, capture_names=None, illuminant_exclude=None, illuminant=None):
     """The body of :func:`estimate_texture` (numpy floating-point warnings silenced: logs of zero are floored)."""
     from ..forward import LoadedScene, load_scene
     from ..forward.scene import require_uv
@@ -921,6 +965,19 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     sig_noise = math.sqrt(camera.num_bands * (noise[0] * float(np.median(fit.M)) + noise[1]))
     hl = (interface_signal > 5.0 * sig_noise) & (interface_signal > 0.05 * A * np.maximum(xs.sum(1), 0))
     gamma_ok = int(hl.sum()) >= 5 and float(np.sum(y)) > 0
+    highlight_fit = "blocks"
+    level = None
+    if not gamma_ok or HIGHLIGHT_FIT == "level":
+        # step 2b: the lobe as a level excess over each region's body (a neutral body included)
+        level = _level_fit(fit, lit, noise, gamma0=gamma0, n0=n0, warm=None)
+        gl, nl, xl, yl, rl, Bl, seg_l, w_l = level
+        signal_l = Bl * float(np.sum(yl))
+        hl_l = (signal_l > 5.0 * sig_noise) & (signal_l > 0.05 * A * np.maximum(xl.sum(1), 0))
+        if int(hl_l.sum()) >= 5 and float(np.sum(yl)) > 0:
+            gamma, n, xs, y, r, B, hl, gamma_ok = gl, nl, xl, yl, rl, Bl, hl_l, True
+            highlight_fit = "level"
+        else:
+            level = None
     tq = []
     for c, (g, rr) in enumerate(zip(geometry, rows)):
         h = hl[offsets[c]:offsets[c + 1]]
@@ -929,7 +986,11 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     span = float(np.degrees(np.nanmax(np.concatenate(tq)) - np.nanmin(np.concatenate(tq)))) if tq else 0.0
     n_ok = False
     if gamma_ok and span >= MIN_THETA_Q_SPAN_DEG:
-        g2, n2, xs2, y2, r2, B2 = fit.fit(seg, w, gamma0=gamma0, n0=n0, fit_n=True, warm=gamma)
+        if level is not None:
+            g2, n2, xs2, y2, r2, B2, seg_l, w_l = _level_fit(fit, lit, noise, gamma0=gamma0, n0=n0, fit_n=True,
+                                                              warm=gamma)
+        else:
+            g2, n2, xs2, y2, r2, B2 = fit.fit(seg, w, gamma0=gamma0, n0=n0, fit_n=True, warm=gamma)
         if abs(n2 - n0) > 1e-6:
             gamma, n, xs, y, r, B = g2, n2, xs2, y2, r2, B2
             n_ok = True
@@ -942,9 +1003,15 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         gamma, n = gamma0, n0
         B = fit.B(gamma, n)
         y = np.zeros(camera.num_bands)
-    n_coef = (int(seg.max()) + 1) * (3 if AFFINE else 1) * camera.num_bands
-    sigma2 = float(np.sum(w[:, None] * r ** 2) / max(r.size - n_coef - y.size - 1, 1))
-    se_gamma = _gamma_stderr(fit, seg, w, gamma, n, sigma2) if gamma_ok else math.nan
+    if level is not None:                        # the level fit's segments, weights and constant bodies
+        seg_g, w_g, D, fit.D = seg_l, w_l, fit.D, None
+        n_coef = (int(seg_g.max()) + 1) * camera.num_bands
+    else:
+        seg_g, w_g, D = seg, w, fit.D
+        n_coef = (int(seg.max()) + 1) * (3 if AFFINE else 1) * camera.num_bands
+    sigma2 = float(np.sum(w_g[:, None] * r ** 2) / max(r.size - n_coef - y.size - 1, 1))
+    se_gamma = _gamma_stderr(fit, seg_g, w_g, gamma, n, sigma2) if gamma_ok else math.nan
+    fit.D = D
     timings["geometric"] = time.perf_counter() - t0
     report("geometric", 1.0, f"γ = {gamma:.4g} rad")
 
@@ -988,7 +1055,19 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     report("spectra", 0.4, "illuminant")
     lum_ref = reference_luminance(loaded[0])
     ill = None
-    if gamma_ok and np.any(y > 0):
+    seen_y = bool(gamma_ok and np.any(y > 0))
+    if illuminant is not None:
+        # the illuminant's shape is given (as in the uniform pipeline): only its scale, from the highlight if any
+        from ..spectral.illuminant import fixed_illuminant
+
+        ill = fixed_illuminant(illuminant, camera, np.maximum(y, 0.0) if seen_y else None)
+        s_lum = lum_ref / max(luminance(ill.spectrum), 1e-300)
+        E = ill.spectrum.scaled(s_lum)
+        beta = 1.0 / s_lum if seen_y else 0.0
+        if not seen_y:
+            warnings.append("no highlight: β = 0 and the given illuminant's scale is the scene file's "
+                            "point-emitter luminance")
+    elif seen_y:
         kw = {} if illuminant_exclude is None else {"exclude": tuple(illuminant_exclude)}
         ill = estimate_illuminant(np.maximum(y, 0.0), camera, **kw)
         E_y = ill.spectrum.on_grid(GRID_NM)
@@ -999,7 +1078,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         E = scene_illuminant(loaded[0])
         beta = 0.0
         warnings.append("the illuminant's spectrum is not determined (no highlight): the scene file's "
-                        "point-emitter intensity is assumed")
+                        "point-emitter intensity is assumed, and β = 0; give its spectrum with --illuminant "
+                        "for a correct S")
     report("spectra", 0.6, "reflectance texture")
     rel_noise = float(np.clip(np.median(np.sqrt(nz)), 1e-3, 0.5))
     S_grid, alpha = _texel_spectra(texel_x[has], E, camera, rel_noise)
@@ -1022,9 +1102,11 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         "method": "textured: segment variable projection, dichromatic body colours, empirical-Bayes texels",
         "texture_size": [Wt, Ht], "texels_seen": int(seen_mask.sum()),
         "colour_clusters": int(len(centres)),
-        "illuminant_determined": ill is not None, "illuminant_family": ill.family if ill else None,
+        "illuminant_determined": ill is not None and illuminant is None,
+        "illuminant_source": "given" if illuminant is not None else ("estimated" if ill is not None else "assumed"),
+        "illuminant_family": ill.family if ill is not None and illuminant is None else None,
         "band_values_y": [float(v) for v in y], "noise_model": {"a": noise[0], "b": noise[1]},
-        "theta_q_span_deg": span, "highlight_pixels": int(hl.sum()),
+        "theta_q_span_deg": span, "highlight_pixels": int(hl.sum()), "highlight_fit": highlight_fit,
         "gamma_assumed_rad": float(gamma0), "n_assumed": float(n0),
         "saturation": None if saturation is None else float(saturation),
         "regions": [rg.counts() for rg in regions], "captures": names, "scenes": [s.path for s in loaded],

@@ -73,8 +73,6 @@ def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None,
                                           "(one reflectance; its body colour does not vary beyond the noise); give "
                                           "--textured to force a texture")
             return result
-    if options.get("illuminant") is not None:
-        notices.append("--illuminant is not used by the textured estimate (E is estimated from the highlights)")
     try:
         tex = _texture(captures, scenes, camera, texture_size, materials, refine_texture, progress, options,
                        sharp_edges=sharp_edges)
@@ -138,7 +136,7 @@ def _texture(captures, scenes, camera, texture_size, materials, refine_texture, 
         tex = estimate_texture(captures, scenes, camera, saturation=options.get("saturation"),
                                mask=options.get("mask"), valid=options.get("valid"), texture_size=texture_size,
                                progress=report, capture_names=options.get("capture_names"),
-                               sharp_edges=False, seed=options.get("seed", 1))
+                               illuminant=options.get("illuminant"), sharp_edges=False, seed=options.get("seed", 1))
         if refine:
             tex = apply_texture_refinement(tex, captures, camera, progress=report, seed=options.get("seed", 1))
         if edges:                                    # last: on the refined texture, once
