@@ -153,3 +153,69 @@ def test_pixels_the_capture_marks_invalid_are_never_fitted(tmp_path):
     px = g.pixels[est.rows[0]]                  # (row, column) of each fitted pixel
     fitted[px[:, 0], px[:, 1]] = True
     assert not np.any(fitted & block)
+
+
+def _sized_capture(tmp_path, size, pattern, colours, **truth_options):
+    """A capture of the painted sphere at ``size`` (W, H) pixels, as :func:`_capture` (128 spp, seed 3)."""
+    from reflectfit import painted
+    from reflectfit.forward import simulate
+    from reflectfit.sensors import default_camera
+
+    text = SCENE.read_text().replace('name="width" value="256"', f'name="width" value="{size[0]}"') \
+        .replace('name="height" value="192"', f'name="height" value="{size[1]}"')
+    scene = tmp_path / "painted_sized.xml"
+    scene.write_text(text)
+    tex, _ = painted.painted_texture(pattern, colours, size=(512, 256))
+    truth = painted.textured_params(tmp_path / "truth_reflectance.exr", tex, **truth_options)
+    cap, _, info = simulate(scene, default_camera(), truth, spp=128, seed=3, full_well=8000, read_noise=3)
+    return cap, scene, truth, info
+
+
+def _e_angle_deg(est, truth):
+    from reflectfit.spectra import GRID_NM
+
+    vis = (GRID_NM >= 400) & (GRID_NM <= 700)
+    a, b = est.params.illuminant(GRID_NM)[vis], truth.illuminant(GRID_NM)[vis]
+    return float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
+
+
+@pytest.mark.slow
+def test_highlight_on_a_neutral_body_is_found_by_its_level(tmp_path):
+    """The highlight on a neutral white body (the fresh case lines-thin at 128×96: "white 9.5" background, thin
+    purplish-blue lines, one through the highlight): the block fit's affine bodies follow the wide lobe, the
+    highlight has the body's colour, and the block fit alone gave γ +649 % and E 28.5° here (2026-12-17); the
+    level fit (pipeline/texture.py, step 2b) must decide. Measured with it: γ +0.33 %, E 4.3°. Bounds: γ within
+    3 % (the issue's 2 % is for 256×192 captures, where lines-thin now gives −0.2 %; this capture has a third of
+    their pixels), E within 6° (the 96×72 accuracy test allows 3° on chromatic bodies, whose highlight is also
+    seen by its colour; here only its level shows E)."""
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.sensors import default_camera
+
+    cap, scene, truth, info = _sized_capture(tmp_path, (128, 96), "lines", ["white 9.5 (.05 D)", "purplish blue"])
+    est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"], sharp_edges=False)
+    d = est.diagnostics
+    assert d["highlight_fit"] == "level" and d["highlight_body_angle_deg"] <= 5.0, d
+    assert est.params.determined["gamma"] and d["illuminant_source"] == "estimated", est.warnings
+    assert abs(est.params.gamma / truth.gamma - 1) <= 0.03, est.params.gamma
+    assert _e_angle_deg(est, truth) <= 6.0, _e_angle_deg(est, truth)
+
+
+@pytest.mark.slow
+def test_no_highlight_textured_says_how_to_give_the_illuminant(tmp_path):
+    """A matte painted sphere (β = 0): the textured estimate, like the uniform one, warns in one line that E is
+    the scene file's placeholder and names --illuminant; given the illuminant (CIE D65, the truth), E has its
+    shape (spectral angle < 0.1°) and β = 0."""
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.sensors import default_camera
+    from reflectfit.spectra import named_illuminant
+
+    cap, scene, truth, info = _sized_capture(tmp_path, (W, H), "two", ["red", "blue sky"], beta=0.0)
+    est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"], sharp_edges=False)
+    assert est.diagnostics["illuminant_source"] == "assumed" and not est.params.determined["gamma"]
+    msg = [w for w in est.warnings if "illuminant's spectrum is not determined" in w]
+    assert len(msg) == 1 and "--illuminant" in msg[0] and "\n" not in msg[0], est.warnings
+    est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"], sharp_edges=False,
+                           illuminant=named_illuminant("D65"))
+    assert est.diagnostics["illuminant_source"] == "given" and est.params.beta == 0.0
+    assert _e_angle_deg(est, truth) < 0.1
+    assert not any("illuminant's spectrum is not determined" in w for w in est.warnings), est.warnings

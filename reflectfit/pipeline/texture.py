@@ -106,6 +106,9 @@ DECONV_ITERATIONS = 0
 #: Where γ and y come from: ``"blocks"`` — the block/colour segment fit (step 2), and the level fit (step 2b)
 #: only when that finds no highlight; ``"level"`` — the level fit whenever it finds one.
 HIGHLIGHT_FIT = "blocks"
+#: Band-space angle (degrees) between the body under the highlight and the highlight's colour y (both from the
+#: level fit) at or below which the body counts as neutral and the level fit decides.
+NEUTRAL_BODY_DEG = 5.0
 #: Robust reweightings of the level fit of the highlight (step 2b), as for the block fit.
 LEVEL_ITERATIONS = 2
 #: Colour clusters tried by k-means before merging.
@@ -967,12 +970,18 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     gamma_ok = int(hl.sum()) >= 5 and float(np.sum(y)) > 0
     highlight_fit = "blocks"
     level = None
-    if not gamma_ok or HIGHLIGHT_FIT == "level":
-        # step 2b: the lobe as a level excess over each region's body (a neutral body included)
-        level = _level_fit(fit, lit, noise, gamma0=gamma0, n0=n0, warm=None)
-        gl, nl, xl, yl, rl, Bl, seg_l, w_l = level
-        signal_l = Bl * float(np.sum(yl))
-        hl_l = (signal_l > 5.0 * sig_noise) & (signal_l > 0.05 * A * np.maximum(xl.sum(1), 0))
+    # step 2b: the lobe as a level excess over each region's body; it decides when the block fit finds no
+    # highlight, or when the body under the highlight has the highlight's own colour (a neutral body)
+    level = _level_fit(fit, lit, noise, gamma0=gamma0, n0=n0, warm=None)
+    gl, nl, xl, yl, rl, Bl, seg_l, w_l = level
+    signal_l = Bl * float(np.sum(yl))
+    hl_l = (signal_l > 5.0 * sig_noise) & (signal_l > 0.05 * A * np.maximum(xl.sum(1), 0))
+    body_angle = math.nan
+    if hl_l.any() and float(np.sum(yl)) > 0:
+        xb = np.sum(A[hl_l, None] * np.maximum(xl[hl_l], 0), axis=0)
+        body_angle = float(np.degrees(np.arccos(np.clip(xb @ yl / max(np.linalg.norm(xb) * np.linalg.norm(yl),
+                                                                           1e-300), -1, 1))))
+    if not gamma_ok or HIGHLIGHT_FIT == "level" or body_angle <= NEUTRAL_BODY_DEG:
         if int(hl_l.sum()) >= 5 and float(np.sum(yl)) > 0:
             gamma, n, xs, y, r, B, hl, gamma_ok = gl, nl, xl, yl, rl, Bl, hl_l, True
             highlight_fit = "level"
@@ -1107,6 +1116,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         "illuminant_family": ill.family if ill is not None and illuminant is None else None,
         "band_values_y": [float(v) for v in y], "noise_model": {"a": noise[0], "b": noise[1]},
         "theta_q_span_deg": span, "highlight_pixels": int(hl.sum()), "highlight_fit": highlight_fit,
+        "highlight_body_angle_deg": body_angle,
         "gamma_assumed_rad": float(gamma0), "n_assumed": float(n0),
         "saturation": None if saturation is None else float(saturation),
         "regions": [rg.counts() for rg in regions], "captures": names, "scenes": [s.path for s in loaded],
