@@ -23,6 +23,10 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    Segments the model does not explain (a colour boundary inside a block, a blend) are down-weighted by
    iteratively reweighted least squares: weight min(1, :data:`ROBUST_CHI2` / χ²_s), χ²_s the segment's mean
    squared residual in units of the noise model (step 4).
+   2b. **level fit** — the same fit with one constant body per chromaticity cluster of the whole surface
+   (:func:`_level_fit`), where a wide lobe shows as a level excess over its region's body; its γ, n, y are used
+   when the block fit finds no highlight or the body under the highlight is neutral (band-space angle to y at
+   most :data:`NEUTRAL_BODY_DEG`).
 3. **body colours** — with (γ, n, y) fixed, every pixel's body band values are x_p = (m_p − B_p y)/A_p: the
    dichromatic separation with the shared illuminant colour, which also holds for highlights on any body colour.
    Pixels are clustered by log x_p (k-means, :data:`MAX_COLOURS` clusters, then clusters closer than
@@ -87,6 +91,7 @@ from ..forward.scene import object_initial_guess, reference_luminance, scene_ill
 from ..spectra import GRID_NM, Spectrum, luminance
 
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for", "BLOCK_PX", "AFFINE", "WEIGHTED",
+           "HIGHLIGHT_FIT", "NEUTRAL_BODY_DEG", "LEVEL_ITERATIONS",
            "Y_ITERATIONS", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2", "SPECTRAL_CENTRES",
            "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
 
@@ -104,10 +109,13 @@ Y_ITERATIONS = 3
 #: 0.55 → 1.13): it amplifies the texels' noise, which the denoising's noise model does not know.
 DECONV_ITERATIONS = 0
 #: Where γ and y come from: ``"blocks"`` — the block/colour segment fit (step 2), and the level fit (step 2b)
-#: only when that finds no highlight; ``"level"`` — the level fit whenever it finds one.
+#: when that finds no highlight or the body under the highlight is neutral (:data:`NEUTRAL_BODY_DEG`);
+#: ``"level"`` — the level fit whenever it finds one (on a chromatic body its y is biased: the lobe's pixels
+#: of a coloured body leave its chromaticity cluster).
 HIGHLIGHT_FIT = "blocks"
 #: Band-space angle (degrees) between the body under the highlight and the highlight's colour y (both from the
-#: level fit) at or below which the body counts as neutral and the level fit decides.
+#: level fit) at or below which the body counts as neutral and the level fit decides. Measured (2026-12-17,
+#: benchmarks/RESULTS_textures.md): 1.6–2.6° for ColorChecker neutrals under D65, ≥ 10.9° for chromatic bodies.
 NEUTRAL_BODY_DEG = 5.0
 #: Robust reweightings of the level fit of the highlight (step 2b), as for the block fit.
 LEVEL_ITERATIONS = 2
