@@ -184,10 +184,11 @@ def test_highlight_on_a_neutral_body_is_found_by_its_level(tmp_path):
     """The highlight on a neutral white body (the fresh case lines-thin at 128×96: "white 9.5" background, thin
     purplish-blue lines, one through the highlight): the block fit's affine bodies follow the wide lobe, the
     highlight has the body's colour, and the block fit alone gave γ +649 % and E 28.5° here (2026-12-17); the
-    level fit (pipeline/texture.py, step 2b) must decide. Measured with it: γ +0.33 %, E 4.3°. Bounds: γ within
-    3 % (the issue's 2 % is for 256×192 captures, where lines-thin now gives −0.2 %; this capture has a third of
-    their pixels), E within 6° (the 96×72 accuracy test allows 3° on chromatic bodies, whose highlight is also
-    seen by its colour; here only its level shows E)."""
+    level fit (pipeline/texture.py, step 2b) must decide. Measured with it: γ +0.33 %, E 4.3° (this seed, 3;
+    seeds 4–6: γ −0.31 / +0.47 / +1.81 %, E 5.4 / 3.7 / 5.0°, body angle 2.4–3.4°). Bounds: γ within 3 % (the
+    issue's 2 % is for 256×192 captures, where lines-thin now gives −0.2 %; this capture has a quarter of their
+    pixels), E within 6° (above the seeds' spread, far below the 28.5° of the failure; the 96×72 accuracy test
+    allows 3° on chromatic bodies, whose highlight is also seen by its colour; here only its level shows E)."""
     from reflectfit.pipeline.texture import estimate_texture
     from reflectfit.sensors import default_camera
 

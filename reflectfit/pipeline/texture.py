@@ -115,7 +115,8 @@ DECONV_ITERATIONS = 0
 HIGHLIGHT_FIT = "blocks"
 #: Band-space angle (degrees) between the body under the highlight and the highlight's colour y (both from the
 #: level fit) at or below which the body counts as neutral and the level fit decides. Measured (2026-12-17,
-#: benchmarks/RESULTS_textures.md): 1.6–2.6° for ColorChecker neutrals under D65, ≥ 10.9° for chromatic bodies.
+#: benchmarks/RESULTS_textures.md): 1.6–3.4° for highlights on ColorChecker neutrals under D65, 10.9° and 12.1° on
+#: two small captures whose highlight straddles a chromatic body.
 NEUTRAL_BODY_DEG = 5.0
 #: Robust reweightings of the level fit of the highlight (step 2b), as for the block fit.
 LEVEL_ITERATIONS = 2
