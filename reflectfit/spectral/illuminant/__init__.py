@@ -23,7 +23,8 @@ Methods (the registry :data:`ILLUMINANT_METHODS`, one module each, in the manner
 
 Every parametric and measured candidate carries a small smooth multiplicative correction (a Gaussian process
 on ln E, :mod:`._candidate`), so that every candidate can reproduce the band values; the evidence weighs how
-much prior mass each needs to; every setting (:mod:`.settings`) was chosen by cross-validation on held-in data
+much prior mass each needs to (for the Planckian and daylight candidates the correction's amplitude is summed
+over a two-point hyperprior, :func:`._candidate.correction_variants`); every setting (:mod:`.settings`) was chosen by cross-validation on held-in data
 only, and the families' prior weights (:data:`.settings.FAMILY_LOG_PRIOR`) are 0 because no weight passed it.
 
 The returned estimate reproduces the band values within their noise, or says it does not
@@ -154,8 +155,9 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
     sigma = band_sigma(s, noise)
     A = band_matrix(camera)
     measured = measured_candidates(tuple(exclude), near_duplicate_deg=near_duplicate_deg)
-    cands = [c for m in methods for c in ILLUMINANT_METHODS[m](A, s, sigma, measured=measured)]
-    from ._candidate import fit_candidate
+    from ._candidate import correction_variants, fit_candidate
+
+    cands = correction_variants([c for m in methods for c in ILLUMINANT_METHODS[m](A, s, sigma, measured=measured)])
 
     fits = [fit_candidate(c, A, s, sigma) for c in cands]
     for f in fits:
