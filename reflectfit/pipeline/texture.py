@@ -26,7 +26,8 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    2b. **level fit** — the same fit with one constant body per chromaticity cluster of the whole surface
    (:func:`_level_fit`), where a wide lobe shows as a level excess over its region's body; its γ, n, y are used
    when the block fit finds no highlight or the body under the highlight is neutral (band-space angle to y at
-   most :data:`NEUTRAL_BODY_DEG`).
+   most :data:`NEUTRAL_BODY_DEG` by both fits: the level fit's constant bodies are biased on a smooth blend and
+   alone would call it neutral).
 3. **body colours** — with (γ, n, y) fixed, every pixel's body band values are x_p = (m_p − B_p y)/A_p: the
    dichromatic separation with the shared illuminant colour, which also holds for highlights on any body colour.
    Pixels are clustered by log x_p (k-means, :data:`MAX_COLOURS` clusters, then clusters closer than
@@ -113,10 +114,12 @@ DECONV_ITERATIONS = 0
 #: ``"level"`` — the level fit whenever it finds one (on a chromatic body its y is biased: the lobe's pixels
 #: of a coloured body leave its chromaticity cluster).
 HIGHLIGHT_FIT = "blocks"
-#: Band-space angle (degrees) between the body under the highlight and the highlight's colour y (both from the
-#: level fit) at or below which the body counts as neutral and the level fit decides. Measured (2026-12-17,
-#: benchmarks/RESULTS_textures.md): 1.6–3.4° for highlights on ColorChecker neutrals under D65, 10.9° and 12.1° on
-#: two small captures whose highlight straddles a chromatic body.
+#: Band-space angle (degrees) between the body under the highlight and the highlight's colour y at or below
+#: which the body counts as neutral and the level fit decides — by both fits' bodies and y when the block fit
+#: found a highlight (the larger angle counts), by the level fit's otherwise. Measured (2026-12-17,
+#: benchmarks/RESULTS_textures.md): 1.6–3.4° for highlights on ColorChecker neutrals under D65 (block fit 3.6°
+#: on checker-3), 10.9° and 12.1° on two small captures whose highlight straddles a chromatic body; on the
+#: four-colour blend with a grey (four-smooth-2) 7.3–10.5° by the block fit but ≤ 5° by the level fit.
 NEUTRAL_BODY_DEG = 5.0
 #: Robust reweightings of the level fit of the highlight (step 2b), as for the block fit.
 LEVEL_ITERATIONS = 2
@@ -986,11 +989,21 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     gl, nl, xl, yl, rl, Bl, seg_l, w_l = level
     signal_l = Bl * float(np.sum(yl))
     hl_l = (signal_l > 5.0 * sig_noise) & (signal_l > 0.05 * A * np.maximum(xl.sum(1), 0))
-    body_angle = math.nan
-    if hl_l.any() and float(np.sum(yl)) > 0:
-        xb = np.sum(A[hl_l, None] * np.maximum(xl[hl_l], 0), axis=0)
-        body_angle = float(np.degrees(np.arccos(np.clip(xb @ yl / max(np.linalg.norm(xb) * np.linalg.norm(yl),
-                                                                           1e-300), -1, 1))))
+    # the body under the highlight against the highlight's colour, by each fit that found a highlight; the body
+    # counts as neutral only if both fits say so: the level fit's own bodies are biased on a smooth blend (not
+    # constant there), and that bias makes them look like its y (a four-colour blend with a grey gave 10.3° by
+    # the block fit and ≤ 5° by the level fit, which then took E 8.3° off)
+    def _angle(xb_, y_, h_):
+        if not h_.any() or float(np.sum(y_)) <= 0:
+            return math.nan
+        xb_ = np.sum(A[h_, None] * np.maximum(xb_[h_], 0), axis=0)
+        return float(np.degrees(np.arccos(np.clip(xb_ @ y_ / max(np.linalg.norm(xb_) * np.linalg.norm(y_),
+                                                                  1e-300), -1, 1))))
+
+    angle_level = _angle(xl, yl, hl_l)
+    angle_blocks = _angle(xs, y, hl) if gamma_ok else math.nan
+    body_angle = angle_level if not gamma_ok or math.isnan(angle_blocks) else \
+        (math.nan if math.isnan(angle_level) else max(angle_level, angle_blocks))
     if not gamma_ok or HIGHLIGHT_FIT == "level" or body_angle <= NEUTRAL_BODY_DEG:
         if int(hl_l.sum()) >= 5 and float(np.sum(yl)) > 0:
             gamma, n, xs, y, r, B, hl, gamma_ok = gl, nl, xl, yl, rl, Bl, hl_l, True
@@ -1126,7 +1139,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         "illuminant_family": ill.family if ill is not None and illuminant is None else None,
         "band_values_y": [float(v) for v in y], "noise_model": {"a": noise[0], "b": noise[1]},
         "theta_q_span_deg": span, "highlight_pixels": int(hl.sum()), "highlight_fit": highlight_fit,
-        "highlight_body_angle_deg": body_angle,
+        "highlight_body_angle_deg": body_angle, "highlight_body_angle_block_deg": angle_blocks,
+        "highlight_body_angle_level_deg": angle_level,
         "gamma_assumed_rad": float(gamma0), "n_assumed": float(n0),
         "saturation": None if saturation is None else float(saturation),
         "regions": [rg.counts() for rg in regions], "captures": names, "scenes": [s.path for s in loaded],
