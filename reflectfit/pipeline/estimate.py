@@ -63,8 +63,8 @@ from ..params import ModelParams
 from ..spectra import GRID_NM, Spectrum, luminance
 from .indirect import INDIRECT_ITERATIONS, INDIRECT_SPP, correct_indirect
 
-__all__ = ["EstimateResult", "TexturedObject", "estimate", "load_inputs", "Progress", "STAGES", "INDIRECT_ITERATIONS", "INDIRECT_SPP",
-           "LIGHT_NFEV", "LIGHT_CHECK_NFEV"]
+__all__ = ["EstimateResult", "TexturedObject", "estimate", "load_inputs", "Progress", "STAGES", "INDIRECT_ITERATIONS",
+           "INDIRECT_SPP", "LIGHT_NFEV", "LIGHT_CHECK_NFEV"]
 
 #: Least-squares evaluations of the light-position fit (``refine_light``) and of the consistency check.
 LIGHT_NFEV = 60

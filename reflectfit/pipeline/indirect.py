@@ -83,8 +83,8 @@ def correct_indirect(state, observed, scenes, refit, *, params_of, iterations=IN
         Per scene, what was fitted: band values, (N_c, K) or (H, W, K).
     scenes : list of LoadedScene
     refit : callable
-        ``refit(state, corrected, last)`` → the new state (warm-started from ``state``), fitted to ``corrected`` (``observed`` minus the interreflected
-        light of the current state); ``last`` is True on the final step.
+        ``refit(state, corrected, last)`` → the new state (warm-started from ``state``), fitted to ``corrected``
+        (``observed`` minus the interreflected light of the current state); ``last`` is True on the final step.
     params_of : callable
         ``params_of(state)`` → its :class:`~reflectfit.params.ModelParams`, whose interreflected light is rendered.
     iterations : int
