@@ -27,9 +27,9 @@ from .._files import require_readable
 from ..errors import InputError
 from ..spectra import GRID_NM, Spectrum, luminance
 
-__all__ = ["LoadedScene", "load_scene", "reload_with_params", "interreflection_depth", "integrator_of", "DIRECT_DEPTH",
-           "put_params", "bsdf_xml",
-           "spectrum_xml", "spectrum_dict", "load_xml", "distance_to_object", "channel_order", "to_band_array",
+__all__ = ["LoadedScene", "load_scene", "reload_with_params", "interreflection_depth", "integrator_of",
+           "DIRECT_DEPTH", "put_params", "bsdf_xml", "spectrum_xml", "spectrum_dict", "load_xml", "distance_to_object",
+           "channel_order", "to_band_array",
            "OBJECT_ID", "PATH_INTEGRATORS", "has_uv", "require_uv", "set_light_positions", "light_emitters", "INNER_ID",
            "ATTACHED_ID", "WRAPPERS", "object_initial_guess", "emitter_intensity", "reference_luminance",
            "scene_illuminant"]
@@ -609,22 +609,13 @@ def integrator_of(loaded):
 
 def interreflection_depth(loaded):
     """The ``max_depth`` of the scene's integrator when it renders interreflections (a path tracer with
-    ``max_depth`` −1 or > 2), else ``None`` (``direct`` and the like: what the classical fit models exactly)."""
-    root = ET.fromstring(loaded.xml)
-    for el in root:
-        if el.tag != "integrator":
-            continue
-        if el.get("type") not in PATH_INTEGRATORS:
-            return None
-        depth = -1
-        for child in el:
-            if child.get("name") == "max_depth":
-                try:
-                    depth = int(child.get("value"))
-                except (TypeError, ValueError):
-                    depth = -1
-        return depth if depth < 0 or depth > 2 else None
-    return None
+    ``max_depth`` −1 or > :data:`DIRECT_DEPTH`; a path tracer that states none is unbounded), else ``None``
+    (``direct`` and the like: what the classical fit models exactly)."""
+    integrator = integrator_of(loaded)
+    if integrator is None or integrator["type"] not in PATH_INTEGRATORS:
+        return None
+    depth = -1 if integrator["max_depth"] is None else integrator["max_depth"]
+    return depth if depth < 0 or depth > DIRECT_DEPTH else None
 
 
 def distance_to_object(loaded):
