@@ -1131,17 +1131,13 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     hl = (interface_signal > 5.0 * sig_noise) & (interface_signal > 0.05 * A * np.maximum(xs.sum(1), 0))
     gamma_ok = int(hl.sum()) >= 5 and float(np.sum(y)) > 0
     highlight_fit = "blocks"
-    level = None
+
     # step 2b: the lobe as a level excess over each region's body; it decides when the block fit finds no
-    # highlight, or when the body under the highlight has the highlight's own colour (a neutral body)
-    level = _level_fit(fit, lit, noise, gamma0=gamma0, n0=n0, warm=None)
-    gl, nl, xl, yl, rl, Bl, seg_l, w_l = level
-    signal_l = Bl * float(np.sum(yl))
-    hl_l = (signal_l > 5.0 * sig_noise) & (signal_l > 0.05 * A * np.maximum(xl.sum(1), 0))
-    # the body under the highlight against the highlight's colour, by each fit that found a highlight; the body
+    # highlight, or when the body under the highlight has the highlight's own colour (a neutral body). The body
     # counts as neutral only if both fits say so: the level fit's own bodies are biased on a smooth blend (not
     # constant there), and that bias makes them look like its y (a four-colour blend with a grey gave 10.3° by
-    # the block fit and ≤ 5° by the level fit, which then took E 8.3° off)
+    # the block fit and ≤ 5° by the level fit, which then took E 8.3° off). So the level fit is not even run when
+    # the block fit found a highlight on a chromatic body.
     def _angle(xb_, y_, h_):
         if not h_.any() or float(np.sum(y_)) <= 0:
             return math.nan
@@ -1149,16 +1145,24 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         return float(np.degrees(np.arccos(np.clip(xb_ @ y_ / max(np.linalg.norm(xb_) * np.linalg.norm(y_),
                                                                   1e-300), -1, 1))))
 
-    angle_level = _angle(xl, yl, hl_l)
     angle_blocks = _angle(xs, y, hl) if gamma_ok else math.nan
-    body_angle = angle_level if not gamma_ok or math.isnan(angle_blocks) else \
-        (math.nan if math.isnan(angle_level) else max(angle_level, angle_blocks))
-    if not gamma_ok or HIGHLIGHT_FIT == "level" or body_angle <= NEUTRAL_BODY_DEG:
-        if int(hl_l.sum()) >= 5 and float(np.sum(yl)) > 0:
+    angle_level = body_angle = math.nan
+    level = None
+    if not gamma_ok or HIGHLIGHT_FIT == "level" or not angle_blocks > NEUTRAL_BODY_DEG:
+        level = _level_fit(fit, lit, noise, gamma0=gamma0, n0=n0, warm=None)
+        gl, nl, xl, yl, rl, Bl, seg_l, w_l = level
+        signal_l = Bl * float(np.sum(yl))
+        hl_l = (signal_l > 5.0 * sig_noise) & (signal_l > 0.05 * A * np.maximum(xl.sum(1), 0))
+        angle_level = _angle(xl, yl, hl_l)
+        body_angle = angle_level if math.isnan(angle_blocks) else max(angle_level, angle_blocks)
+        if (not gamma_ok or HIGHLIGHT_FIT == "level" or body_angle <= NEUTRAL_BODY_DEG) \
+                and int(hl_l.sum()) >= 5 and float(np.sum(yl)) > 0:
             gamma, n, xs, y, r, B, hl, gamma_ok = gl, nl, xl, yl, rl, Bl, hl_l, True
             highlight_fit = "level"
         else:
             level = None
+    else:
+        body_angle = angle_blocks
     tq = []
     for c, (g, rr) in enumerate(zip(geometry, rows)):
         h = hl[offsets[c]:offsets[c + 1]]
