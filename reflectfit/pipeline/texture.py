@@ -882,8 +882,9 @@ def estimate_texture(captures, scenes, camera, *, materials=None, refine_texture
         after the refinement); default: yes unless ``materials`` is given (the materials' weights describe the
         classical texels), with which it cannot be combined. The edges are fitted on a raster
         :data:`.texture_edges.EDGE_FACTOR` times finer; with ``texture_size`` (or when that raster would pass
-        :data:`MAX_TEXTURE_SIZE` a side) they are area-averaged onto the classical raster, so the size asked for is
-        the size written (:func:`.texture_edges.apply_edge_reconstruction`).
+        :data:`MAX_TEXTURE_SIZE` a side) they are projected onto the classical raster (its accepted texels take the
+        least-squares bilinear approximation of the finer raster), so the size asked for is the size written
+        (:func:`.texture_edges.apply_edge_reconstruction`).
     edge_options : dict, optional
         Keywords for :func:`.texture_edges.reconstruct_edges` (``factor``, ``keep_size``).
     indirect_iterations : int, optional
