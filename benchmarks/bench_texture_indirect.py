@@ -15,12 +15,18 @@ object rendered and estimated with ``max_depth`` 2 (no interreflections: the bia
 (``estimate_texture(..., indirect_iterations=N)``; 0 is the uncorrected estimate). With ``--refine`` every estimate
 also has the Dr.Jit texture refinement (``estimate_texture(..., refine_texture=True)``, the command's default), and
 the row adds the refinement's seconds, whether it was accepted and the ``max_depth`` its renders used. With
-``--save DIR`` each capture is written there (``<case>_<depth>.exr`` and its scene) for ``reflectfit estimate``.
+``--save DIR`` each capture is written for ``reflectfit estimate`` as bench_textures.py writes them:
+``DIR/<case>_<path|2>/`` holds ``capture.exr``, its ``scene.xml`` (the integrator's ``max_depth``: the scene's,
+``path``, or 2), ``truth.json`` with ``truth_reflectance.exr``, and ``saturation.txt``; with ``--captures-only``
+nothing is estimated. ``--score FIT_DIR CAPTURE_DIR`` prints the row's metrics of a ``reflectfit estimate`` output
+(its params.json) against that capture's truth.
 
-    python benchmarks/bench_texture_indirect.py [--size W H] [--cases a,b] [--correct] [--refine] [--save DIR]
+    python benchmarks/bench_texture_indirect.py [--size W H] [--cases a,b] [--correct] [--refine]
+                                                [--save DIR [--captures-only]] [--score FIT_DIR CAPTURE_DIR]
 """
 
 import argparse
+import json
 import math
 import resource
 import sys
@@ -84,7 +90,41 @@ def metrics(p, truth, pattern, colours, views, r_true, cam):
             "new_view_pct": 100 * out["new view+light"], "new_illuminant_pct": 100 * out["new illuminant A"]}
 
 
-def run_case(name, pattern, colours, tmp, *, size, correct=False, iterations=None, refine=False, save=None):
+def truth_renders(truth, views, cam):
+    """The truth rendered in each of ``views`` ((label, scene path, illuminant name or None), 512 spp, seed 5)."""
+    from reflectfit.forward import illuminant_for, load_scene, render_bands
+    from reflectfit.spectra import named_illuminant
+
+    r_true = {}
+    for label, path, ill in views:
+        E = truth.illuminant if ill is None else illuminant_for(truth, named_illuminant(ill))
+        r_true[label] = render_bands(load_scene(path, cam, truth, illuminant=E), spp=512, seed=5).astype(float)
+    return r_true
+
+
+def score(fit_dir, capture_dir):
+    """The row's metrics of a ``reflectfit estimate`` output (``fit_dir/params.json``) against the truth saved with
+    its capture by ``--save`` (``capture_dir``); views and renders as in :func:`run_case`."""
+    from reflectfit.params import read_params
+    from reflectfit.sensors import default_camera
+
+    meta = json.loads((capture_dir / "case.json").read_text())
+    _, pattern, colours = next(c for c in CASES if c[0] == meta["case"])
+    cam = default_camera()
+    truth = read_params(capture_dir / "truth.json")
+    p = read_params(fit_dir / "params.json")
+    if not p.textured:
+        raise SystemExit(f"{fit_dir}: the estimate is uniform; this scores a texture")
+    with tempfile.TemporaryDirectory() as tmp:
+        size, depth = tuple(meta["size"]), meta["max_depth"]
+        scene = scene_variant(Path(tmp) / "scene.xml", size=size, max_depth=depth)
+        moved = scene_variant(Path(tmp) / "moved.xml", size=size, max_depth=depth, moved=True)
+        views = (("new view+light", moved, None), ("new illuminant A", scene, "A"))
+        return metrics(p, truth, pattern, colours, views, truth_renders(truth, views, cam), cam)
+
+
+def run_case(name, pattern, colours, tmp, *, size, correct=False, iterations=None, refine=False, save=None,
+             captures_only=False):
     from reflectfit import painted
     from reflectfit.forward import illuminant_for, load_scene, render_bands, simulate
     from reflectfit.pipeline.texture import estimate_texture
@@ -99,17 +139,22 @@ def run_case(name, pattern, colours, tmp, *, size, correct=False, iterations=Non
         scene = scene_variant(tmp / f"{name}_{depth}.xml", size=size, max_depth=depth)
         moved = scene_variant(tmp / f"{name}_{depth}_moved.xml", size=size, max_depth=depth, moved=True)
         views = (("new view+light", moved, None), ("new illuminant A", scene, "A"))
-        r_true = {}
-        for label, path, ill in views:
-            E = truth.illuminant if ill is None else illuminant_for(truth, named_illuminant(ill))
-            r_true[label] = render_bands(load_scene(path, cam, truth, illuminant=E), spp=512, seed=5).astype(float)
+        r_true = {} if captures_only else truth_renders(truth, views, cam)
         cap, _, info = simulate(scene, cam, truth, spp=256, seed=0, full_well=8000, read_noise=3)
         if save is not None:
+            from reflectfit.params import write_params
             from reflectfit.sensors.exr import write_exr
 
-            save.mkdir(parents=True, exist_ok=True)
-            write_exr(save / f"{name}_{depth}.exr", cap, cam.band_names)
-            scene_variant(save / f"{name}_{depth}.xml", size=size, max_depth=depth)
+            d = save / f"{name}_{depth or 'path'}"
+            d.mkdir(parents=True, exist_ok=True)
+            write_exr(d / "capture.exr", cap, cam.band_names)
+            scene_variant(d / "scene.xml", size=size, max_depth=depth)
+            truth.reflectance.write(d / "truth_reflectance.exr")
+            write_params(d / "truth.json", truth)
+            (d / "saturation.txt").write_text(f"{info['saturation']!r}\n")
+            (d / "case.json").write_text(json.dumps({"case": name, "max_depth": depth, "size": list(size)}) + "\n")
+        if captures_only:
+            continue
         variants = [(which, {})]
         if correct and depth is None:
             variants = [(which, {"indirect_iterations": 0}),
@@ -142,7 +187,14 @@ def main(argv=None):
     ap.add_argument("--iterations", type=int, default=None, help="steps of the correction (default: the pipeline's)")
     ap.add_argument("--refine", action="store_true", help="also the Dr.Jit texture refinement (the command's default)")
     ap.add_argument("--save", type=Path, default=None, help="write each capture and its scene into this folder")
+    ap.add_argument("--captures-only", action="store_true", help="with --save: write the captures, estimate nothing")
+    ap.add_argument("--score", type=Path, nargs=2, default=None, metavar=("FIT_DIR", "CAPTURE_DIR"),
+                    help="print the metrics of a reflectfit estimate output against a --save capture's truth")
     args = ap.parse_args(argv)
+    if args.score is not None:
+        m = score(*args.score)
+        print(" | ".join(f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}" for k, v in m.items()))
+        return
     cases = [c for c in CASES if args.cases is None or c[0] in args.cases.split(",")]
     print(f"painted vase {args.size[0]}×{args.size[1]}, 256 spp, full well 8000 e-, read noise 3 e-")
     print("| case | capture / estimate | γ err % | E angle ° | texels | ΔE00 median | ΔE00 p95 | ΔE00 median top "
@@ -151,7 +203,8 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         for name, pattern, colours in cases:
             run_case(name, pattern, colours, Path(tmp), size=tuple(args.size), correct=args.correct,
-                     iterations=args.iterations, refine=args.refine, save=args.save)
+                     iterations=args.iterations, refine=args.refine, save=args.save,
+                     captures_only=args.captures_only)
 
 
 if __name__ == "__main__":

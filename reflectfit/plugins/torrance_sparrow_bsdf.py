@@ -134,9 +134,14 @@ class _TorranceSparrowMethods:
 
     # -- helpers ------------------------------------------------------------------------------------------
     def _update_means(self):
-        """Wavelength-averaged S and n, used only to choose between the lobes when sampling (detached)."""
+        """Wavelength-averaged S and n, used only to choose between the lobes when sampling (detached).
+
+        The means and α, β, γ are opaque (values in memory, not constants compiled into the kernels): a kernel is
+        then the same for any values, so Dr.Jit reuses it (in memory and from its disk cache) when they change —
+        at every step of a texture refinement, whose texture's mean changes, and for every new object."""
         self.m_mean_reflectance = dr.detach(mi.Float(self.m_reflectance.mean()))
         self.m_mean_n = dr.detach(mi.Float(self.m_n.mean()))
+        dr.make_opaque(self.m_mean_reflectance, self.m_mean_n, self.m_alpha, self.m_beta, self.m_gamma)
 
     def _lobe_enabled(self, ctx):
         return (ctx.is_enabled(mi.BSDFFlags.DiffuseReflection, BODY),
