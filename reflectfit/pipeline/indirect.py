@@ -11,8 +11,9 @@ lights). The correction is a fixed point: render the current estimate through th
 integrator and with the same integrator at ``max_depth`` 2 (direct light only) with the same seed
 (:func:`reflectfit.forward.render_indirect`), subtract the difference from the captures and fit again. The
 indirect light is a small part of the signal and depends smoothly on the parameters, so the error contracts
-fast, at two renders of :data:`INDIRECT_SPP` spp per step (the first a quarter: its Monte Carlo noise, like its
-other errors, is damped by the later steps). Scenes whose integrator renders no interreflections
+fast, at two renders per step. Only the last step's images are subtracted from what the final fit sees, so only
+they carry :data:`INDIRECT_SPP` spp; the earlier steps render a quarter of it (their Monte Carlo noise reaches the
+final fit only through the estimate they produce, whose interreflected light is a smooth average over the surface). Scenes whose integrator renders no interreflections
 (:func:`reflectfit.forward.scene.interreflection_depth`) are not touched.
 """
 
@@ -26,15 +27,20 @@ __all__ = ["indirect_images", "correct_indirect", "INDIRECT_ITERATIONS", "INDIRE
 
 #: Steps of the indirect-light correction (scenes with interreflections only).
 INDIRECT_ITERATIONS = 3
-#: Samples per pixel of each of the two renders per step (the first step gets a quarter).
+#: Samples per pixel of each of the two renders of the last step (the earlier steps get a quarter). Chosen by the
+#: Monte Carlo variance of the indirect image against the capture's noise variance (a·m + b) on the painted vase's
+#: stripes-2 capture (256×192, full well 8000 e⁻; benchmarks/RESULTS_textures.md, "The painted vase's command in
+#: 60 s"): over the object's pixels 0.26 / 0.068 / 0.016 of it at 16 / 64 / 256 spp on average, but 4.3 / 1.1 /
+#: 0.33 at the 99th percentile (the neck, where the vase lights itself): 256 keeps the worst pixels' added
+#: variance at a third of the capture's own.
 INDIRECT_SPP = 256
 
 
-def _step_spp(step):
-    return INDIRECT_SPP if step > 0 else max(INDIRECT_SPP // 4, 1)
+def _step_spp(step, last=True):
+    return INDIRECT_SPP if last else max(INDIRECT_SPP // 4, 1)
 
 
-def indirect_images(scenes, params, *, step=0, seed=0):
+def indirect_images(scenes, params, *, step=0, seed=0, last=True):
     """The interreflected light of ``params`` in each scene, for step ``step`` of the correction.
 
     Parameters
@@ -44,7 +50,9 @@ def indirect_images(scenes, params, *, step=0, seed=0):
         Uniform, or with a :class:`~reflectfit.textures.ReflectanceTexture` (written to a temporary file for the
         renders when it has none; rendered through the ``spectral_bitmap`` plugin).
     step : int
-        Step of the correction (0: a quarter of :data:`INDIRECT_SPP`), which also sets the seeds.
+        Step of the correction, which sets the seeds.
+    last : bool
+        Whether it is the correction's last step (:data:`INDIRECT_SPP` spp; otherwise a quarter of it).
     seed : int
         Base seed; scene c of step i renders with ``seed + 7 i + 1000 c``.
 
@@ -59,7 +67,7 @@ def indirect_images(scenes, params, *, step=0, seed=0):
 
     if not any(interreflection_depth(s) is not None for s in scenes):
         return [None] * len(scenes)
-    spp = _step_spp(step)
+    spp = _step_spp(step, last)
     with tempfile.TemporaryDirectory(prefix="reflectfit-indirect-") as tmp:
         if getattr(params, "textured", False) and params.reflectance.path is None:
             import copy
@@ -112,7 +120,7 @@ def correct_indirect(state, observed, scenes, refit, *, params_of, iterations=IN
             report(it, int(iterations))
         t0 = time.perf_counter()
         params = params_of(state)
-        images = indirect_images(scenes, params, step=it, seed=seed)
+        images = indirect_images(scenes, params, step=it, seed=seed, last=it == int(iterations) - 1)
         corrected, share = [], []
         for c, (v, ind) in enumerate(zip(observed, images)):
             if ind is None:

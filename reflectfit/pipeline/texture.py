@@ -957,8 +957,8 @@ def _estimate_texture_direct(captures, scenes, camera, *, indirect_iterations=No
     progress = kwargs.get("progress")
     timings = {}
 
-    def refit(previous, corrected, last):
-        return _estimate_texture(corrected, loaded, camera, **refit_kwargs)
+    def refit(previous, corrected, last):                 # same scenes: the ray-cast pixel geometry is reused
+        return _estimate_texture(corrected, loaded, camera, geometry=result.geometry, **refit_kwargs)
 
     final, _, images, summary = correct_indirect(
         result, raw, loaded, refit, params_of=lambda r: r.params, iterations=iterations, seed=seed,
@@ -1019,8 +1019,10 @@ def apply_texture_refinement(result, captures, camera, *, progress=None, **optio
 
 
 def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, valid=None, texture_size=None,
-                      progress=None, capture_names=None, illuminant_exclude=None, illuminant=None):
-    """The body of :func:`estimate_texture` (numpy floating-point warnings silenced: logs of zero are floored)."""
+                      progress=None, capture_names=None, illuminant_exclude=None, illuminant=None, geometry=None):
+    """The body of :func:`estimate_texture` (numpy floating-point warnings silenced: logs of zero are floored);
+    ``geometry``, when given, is the scenes' :func:`.geometry.pixel_geometry` of an earlier call (it depends on the
+    scenes only, not on the captures)."""
     from ..forward import LoadedScene, load_scene
     from ..forward.scene import require_uv
     from ..params import ModelParams
@@ -1054,7 +1056,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     # geometry, regions, weights ---------------------------------------------------------------------------------
     t0 = time.perf_counter()
     report("geometry", 0.0, "ray casting")
-    geometry = [pixel_geometry(s, subsamples=3) for s in loaded]
+    if geometry is None:
+        geometry = [pixel_geometry(s, subsamples=3) for s in loaded]
     timings["geometry"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     if saturation is None:
