@@ -227,3 +227,31 @@ def test_object_keys_find_the_texture_tensor(tmp_path):
     assert keys["alpha"][: -len("alpha")] == keys["reflectance"][: -len("reflectance.data")]
     uniform = load_scene(repo / "scenes" / "sphere.xml", default_camera()).object_keys()
     assert not uniform["reflectance"].endswith(".data"), uniform
+
+
+def test_new_texture_values_reuse_the_render_kernel(tmp_path, rng):
+    """Changing the texture's values (its mean too) through ``mi.traverse``, as the texture refinement does at
+    every step, reuses the compiled render kernel: the BSDF's lobe-sampling mean and α, β, γ are opaque, not
+    constants compiled into the kernel. Before they were, each new mean compiled a new kernel (1–2 per step of a
+    refinement; benchmarks/RESULTS_textures.md, "The painted vase's command in 60 s"), so the second render here
+    would have had no cache hit."""
+    camera = default_camera()
+    _, refl_file = _grey_pair(tmp_path, _asymmetric_grey(rng, 6, 9))
+    scene = _rectangle_scene(camera, {"type": "spectral_bitmap", "filename": refl_file}, size=(24, 18), spp=4,
+                             beta=0.3, light_z=3.0)
+    params = mi.traverse(scene)
+    key = next(k for k in params.keys() if k.endswith("reflectance.data"))
+    path = mi.load_dict({"type": "path", "max_depth": 2})           # samples the BSDF (the lobe choice)
+    mi.render(scene, integrator=path, seed=1)
+    values = np.array(params[key], dtype=np.float32)
+    with dr.scoped_set_flag(dr.JitFlag.KernelHistory, True):
+        # scales never used before (a kernel of an earlier run's mean would be found in the disk cache)
+        for scale in np.random.default_rng().uniform(0.3, 0.9, 2):
+            dr.kernel_history_clear()
+            params[key] = mi.TensorXf(values * scale)
+            params.update()
+            dr.eval(mi.render(scene, integrator=path, seed=1))
+            renders = [k for k in dr.kernel_history() if k.get("type") == dr.KernelType.JIT
+                       and k.get("operation_count", 0) > 200]           # the render, not small update kernels
+            assert renders, "no render kernel launched"
+            assert all(k["cache_hit"] for k in renders), [k["operation_count"] for k in renders]
