@@ -264,7 +264,8 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
                "E_angle_deg": angle, "texels": int(mask.sum()), "dE_median": float(np.median(de)),
                "dE_p95": float(np.percentile(de, 95)), "new_view_pct": 100 * out["new view+light"],
                "new_view_seen_pct": 100 * out["seen only"], "new_illuminant_pct": 100 * out["new illuminant A"],
-               "size": e.diagnostics["texture_size"], "seconds": secs, "decision": decision}
+               "size": e.diagnostics["texture_size"], "seconds": secs, "decision": decision,
+               "fill": (e.diagnostics or {}).get("unseen_fill")}
         if getattr(e, "materials", None) is not None:
             row["residual"] = e.materials.residual_delta_e00
         if getattr(e, "refinement", None) is not None:
@@ -272,6 +273,10 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
         row["peak_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         rows.append(row)
     return rows
+
+
+def _texels(x):
+    return "∞" if x is None else f"{x:g}"
 
 
 def main(argv=None):
@@ -318,6 +323,7 @@ def main(argv=None):
           "| ΔE00 median | ΔE00 p95 | new view+light % | new view+light, seen surface % | new illuminant % | "
           "estimate s |" + extra)
     print("|---" * (12 + args.command_path + bool(kinds) + args.materials + 3 * args.refine) + "|")
+    fills = []
     with tempfile.TemporaryDirectory() as d:
         for name, pattern, colours, softness, which, *scene in cases:
             for r in run_case(name, pattern, colours, softness, Path(d), materials=args.materials,
@@ -342,6 +348,16 @@ def main(argv=None):
                       f"{r['E_angle_deg']:.2f} | {r['texels']} | {r['dE_median']:.2f} | {r['dE_p95']:.2f} | "
                       f"{r['new_view_pct']:.2f} | {r['new_view_seen_pct']:.2f} | {r['new_illuminant_pct']:.2f} | "
                       f"{r['seconds']:.1f} |{res}", flush=True)
+                if r["fill"] is not None and r["variant"] in ("edges", "command"):
+                    fills.append((name, r["fill"]))
+    for name, f in fills:                            # the unseen texels' fill rule (texture_fill), per case
+        bins = ", ".join(f"{b['from_texels']:g}–{_texels(b['to_texels'])}: {_texels(b['length_texels'])}"
+                         for b in f["bins"])
+        err = f.get("expected_error")
+        print(f"\nfill of unseen texels, {name}: {f['rule']}; L per distance bin (texels) {bins}; "
+              + (f"band {f['band_texels']:g} texels, {f['held_out_texels']} held out; predicted ΔE*ab² on the "
+                 f"unseen texels {err['chosen']:.3g} (nearest {err['nearest']:.3g}, mean {err['mean']:.3g})"
+                 if err else f.get("note", "")))
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak RSS of this process: {peak:.0f} MiB")
 

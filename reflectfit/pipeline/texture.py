@@ -71,8 +71,12 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    texel's S is its centre's plus the global Wiener update C Gᵀ (G C Gᵀ + N)⁻¹ (x_t/α − G S_centre) with C the
    training reflectances' covariance (G = camera bands × E); clipped to 0..1. One α for the texture: the
    count-weighted geometric mean of the centres' scales, raised if needed so that max S ≤ 1 (400–700 nm).
-8. **fill** — texels with ``seen`` = 0 take the spectrum of the nearest seen texel (Euclidean distance in texel
-   units, ``scipy.ndimage.distance_transform_edt``; the u seam is not wrapped) and keep ``seen`` = 0.
+8. **fill** — texels with ``seen`` = 0 keep ``seen`` = 0 and take m̄ + (x_n − m̄) exp(−d/L): x_n the spectrum of the
+   nearest seen texel at distance d (Euclidean, texel units, ``scipy.ndimage.distance_transform_edt``; the u seam
+   is not wrapped), m̄ the surface-area-weighted mean spectrum of the seen texels (each texel's area from its
+   pixels' footprints on the surface), L chosen per object by cross-validation on its own seen texels — a band
+   along the seen/unseen boundary held out and predicted from the rest in ΔE*ab² — among 0 (the mean), 1 … 512
+   texels and ∞ (the nearest texel) (:mod:`.texture_fill`).
 
 9. **materials** (optional, ``materials=K``) — the texture is regularised towards K reflectances and per-texel
    mixing weights, :mod:`.texture_materials`.
@@ -105,6 +109,7 @@ import numpy as np
 from ..errors import InputError
 from ..forward.scene import object_initial_guess, reference_luminance, scene_illuminant
 from ..spectra import GRID_NM, Spectrum, luminance
+from .texture_fill import choose_fill, fill_unseen
 
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for",
            "BLOCK_PX", "AFFINE", "WEIGHTED",
@@ -245,6 +250,11 @@ class TextureEstimate:
     #: Per capture, the interreflected light subtracted from it by the indirect-light correction (array (H, W, K),
     #: or ``None``; :func:`direct_captures`); ``None`` when no correction ran.
     indirect_light: list = None
+    #: The :class:`~.texture_fill.FillRule` that filled the unseen texels (step 8); the refinement and the
+    #: materials fill with it too.
+    fill: object = None
+    #: Each seen texel's surface area (array (H, W), scene units²; NaN where unseen): the fill's area weights.
+    texel_area: np.ndarray = None
 
 
 # -- texture size ------------------------------------------------------------------------------------------------
@@ -582,6 +592,23 @@ class _Footprints:
         ddx, ddy = _pixel_uv_jacobian(geometry, rows)
         self.area = np.abs(ddx[:, 0] * ddy[:, 1] - ddx[:, 1] * ddy[:, 0])
         self.T = W * H
+        self.geometry, self.rows = geometry, rows
+
+    def texel_area(self):
+        """(Σ_p F[p, t] a_p / A_p, Σ_p F[p, t]) per texel (T,): a_p / A_p is the surface area per UV area at pixel
+        p (its footprint's area on the surface, from the sub-samples' positions, over its UV area); their ratio
+        times 1/T is texel t's surface area (the fill's area weights, step 8)."""
+        s = int(round(math.sqrt(self.geometry.num_subsamples)))
+        if s < 2:
+            return np.zeros(self.T), np.zeros(self.T)
+        P = self.geometry.position[self.rows].reshape(len(self.rows), s, s, 3)       # [iy, ix]
+        span = (s - 1) / s
+        dpx = (P[:, :, -1, :] - P[:, :, 0, :]).mean(axis=1) / span
+        dpy = (P[:, -1, :, :] - P[:, 0, :, :]).mean(axis=1) / span
+        world = np.linalg.norm(np.cross(dpx, dpy), axis=1)
+        ok = self.area > 0
+        density = np.where(ok, world / np.where(ok, self.area, 1.0), 0.0)
+        return self.FT @ density, self.FT @ ok.astype(float)
 
     def pool(self, x, var):
         """(Σ w x (T, K), Σ w (T, K), seen area fraction (T,)) with w = share / var."""
@@ -777,16 +804,6 @@ def _denoise(z, nz, labels, seen_mask, *, half_width=None, exclude=None):
         post = mu + np.einsum("tij,tj->ti", P, gain)
         out[sel[inlier]] = post[inlier]
     return out
-
-
-def _fill_unseen(values, seen_mask):
-    """Each unseen texel takes the value of the nearest seen texel (Euclidean, texel units)."""
-    from scipy.ndimage import distance_transform_edt
-
-    if seen_mask.all() or not seen_mask.any():
-        return values
-    _, (iy, ix) = distance_transform_edt(~seen_mask, return_indices=True)
-    return values[iy, ix]
 
 
 # -- spectra ---------------------------------------------------------------------------------------------------
@@ -1280,9 +1297,21 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     S_tex[has] = (S_grid @ interp).astype(np.float32)
     seen_frac = np.clip(np.where(has, seen, 0.0), 0.0, 1.0).reshape(Ht, Wt)
     seen_mask = has.reshape(Ht, Wt)
-    values = _fill_unseen(S_tex.reshape(Ht, Wt, wl.size), seen_mask)
-    texture = ReflectanceTexture(wl, values, seen_frac, name="estimated reflectance texture")
     timings["spectra"] = time.perf_counter() - t0
+
+    # fill (step 8) ---------------------------------------------------------------------------------------------
+    t0 = time.perf_counter()
+    report("spectra", 0.9, "unseen texels")
+    area_num, area_den = np.zeros(T), np.zeros(T)
+    for fp in footprints:
+        a_n, a_d = fp.texel_area()
+        area_num += a_n
+        area_den += a_d
+    texel_area = (np.where(area_den > 0, area_num / np.maximum(area_den, 1e-300), np.nan) / T).reshape(Ht, Wt)
+    fill = choose_fill(S_tex.reshape(Ht, Wt, wl.size), seen_mask, wavelengths_nm=wl, area=texel_area)
+    values = fill_unseen(S_tex.reshape(Ht, Wt, wl.size), seen_mask, fill, area=texel_area)
+    texture = ReflectanceTexture(wl, values, seen_frac, name="estimated reflectance texture")
+    timings["fill"] = time.perf_counter() - t0
 
     determined = {"alpha": True, "beta": bool(gamma_ok), "gamma": bool(gamma_ok), "n": bool(n_ok)}
     stderr = {"alpha": math.nan, "beta": math.nan, "gamma": se_gamma, "n": math.nan}
@@ -1291,7 +1320,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
                       "texture (count-weighted geometric mean of the colour centres' Wiener scales, max S <= 1 "
                       "over 400-700 nm); the texture holds S",
         "method": "textured: segment variable projection, dichromatic body colours, empirical-Bayes texels",
-        "texture_size": [Wt, Ht], "texels_seen": int(seen_mask.sum()),
+        "texture_size": [Wt, Ht], "texels_seen": int(seen_mask.sum()), "unseen_fill": fill.summary(),
         "colour_clusters": int(len(centres)),
         "illuminant_determined": ill is not None and illuminant is None,
         "illuminant_source": "given" if illuminant is not None else ("estimated" if ill is not None else "assumed"),
@@ -1319,4 +1348,5 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
                            colours=np.exp(centres), texel_x=texel_x.reshape(Ht, Wt, K), noise=noise, rows=rows,
                            determined=determined, stderr=stderr, geometry=geometry, scenes=loaded,
                            timings=timings, warnings=warnings,
-                           diagnostics=diagnostics, texel_var=texel_var.reshape(Ht, Wt, K))
+                           diagnostics=diagnostics, texel_var=texel_var.reshape(Ht, Wt, K), fill=fill,
+                           texel_area=texel_area)

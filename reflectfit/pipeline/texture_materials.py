@@ -50,8 +50,9 @@ Method
    free texture's α.
 3. **texture** — S_t = Σ_m w_tm S_m on the texture's wavelengths; it replaces the free texture as
    ``params.reflectance`` (written as reflectance.exr, SPEC §7), so rendering needs nothing new. Unseen texels take
-   the weights of the nearest seen texel (the free texture's fill rule, :func:`.texture._fill_unseen`), hence the
-   nearest seen texel's spectrum, and keep ``seen`` = 0.
+   weights filled by the free texture's fill rule (the same fade length L and area weights,
+   :func:`.texture_fill.fill_unseen`): the rule is linear in the values, so their spectrum is the K-material
+   texture's seen spectra filled by that rule; they keep ``seen`` = 0.
 4. **report** — each material's colour (sRGB under CIE D65, a reflectance of 1 is white), the share of the seen
    texels in which it has the largest weight, and how far the K-material texture departs from the free one:
    CIEDE2000 per seen texel under D65, median and 95th percentile.
@@ -410,7 +411,7 @@ def apply_materials(estimate, count):
     import dataclasses
 
     from ..textures import ReflectanceTexture, texture_srgb
-    from .texture import _fill_unseen
+    from .texture_fill import fill_unseen
 
     count = check_count(count)
     if estimate.materials is not None:
@@ -440,7 +441,7 @@ def apply_materials(estimate, count):
     W_flat = np.zeros((Ht * Wt, count))
     W_flat[has] = fac.weights
     seen_mask = has.reshape(Ht, Wt)
-    weights = _fill_unseen(W_flat.reshape(Ht, Wt, count), seen_mask)
+    weights = fill_unseen(W_flat.reshape(Ht, Wt, count), seen_mask, estimate.fill, area=estimate.texel_area)
     values = weights @ spectra
     texture = ReflectanceTexture(wl, values, free.seen, name=f"reflectance texture of {count} materials")
 

@@ -507,7 +507,8 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
 
     from ..forward.scene import DIRECT_DEPTH
     from ..textures import ReflectanceTexture
-    from .texture import _fill_unseen, direct_captures
+    from .texture import direct_captures
+    from .texture_fill import fill_unseen
 
     if getattr(estimate.params, "textured", False) is False:
         raise InputError("the texture refinement needs a textured estimate (a reflectance texture)")
@@ -619,7 +620,7 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
             if progress:
                 progress((it + 1) / (int(iterations) + 2), f"texture {it + 1}/{iterations}  χ² {loss_value:.3g}")
         values = coef.values(averaged)
-        values = _fill_unseen(values, seen_mask)
+        values = fill_unseen(values, seen_mask, estimate.fill, area=estimate.texel_area)
         refined = ReflectanceTexture(tex0.wavelengths_nm, values, tex0.seen, name="refined reflectance texture")
         if progress:
             progress((int(iterations) + 1) / (int(iterations) + 2), "check renders (refined)")

@@ -127,7 +127,7 @@ def _plot_delta_e(path, de):
 
 def _plot_materials(path, materials):
     """The materials' spectra (each in its sRGB colour) above their weight maps (0 black … 1 white, row 0 = v = 0
-    at the top, as texture.png; unseen texels, filled from the nearest seen one, shown in 0.25–0.75 grey)."""
+    at the top, as texture.png; unseen texels, filled by the estimate's fill rule, shown in 0.25–0.75 grey)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -205,7 +205,12 @@ def _report_md(result, quality, de_stats, files):
     else:
         decision = "Uniform or textured: a texture was asked for (--textured, or estimate_texture); the evidence was not tested."
     lines += ["", f"Reflectance texture: {W}×{H} texels (reflectance.exr), {d['texels_seen']} seen; "
-              f"{d['colour_clusters']} body-colour clusters.", decision,
+              f"{d['colour_clusters']} body-colour clusters."]
+    if d.get("unseen_fill") is not None:
+        from .texture_fill import describe_fill
+
+        lines += [f"Unseen texels (seen = 0) take {describe_fill(d['unseen_fill'])}."]
+    lines += [decision,
               f"Illuminant family: {d.get('illuminant_family')}. Highlight pixels: {d['highlight_pixels']}, "
               f"θQ span {d['theta_q_span_deg']:.1f}°.", "",
               "Re-render relative RMSE (fitted pixels): " + ", ".join(f"{q:.4f}" for q in quality) + ".",
