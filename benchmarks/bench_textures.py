@@ -70,6 +70,7 @@ CASES = [
     ("lines-thin", "lines", ["white 9.5 (.05 D)", "purplish blue"], 0.0, "fresh"),
     ("gradient-v", "gradient", ["blue sky", "orange"], 0.0, "fresh"),   # shaped step 6 since: no longer fresh
     ("three-saturated", "three", ["VS15", "VS8", "TCS12"], 0.0, "fresh"),
+    # cylinder-checker: the fill of unseen texels (texture_fill) was measured on it twice: no longer fresh
     ("cylinder-checker", "checker", ["red", "cyan", "neutral 5 (.70 D)"], 0.0, "fresh", "painted_cylinder.xml"),
 ]
 

@@ -80,6 +80,18 @@ def test_texture_estimate_accuracy(tmp_path, case):
     tex = est.params.reflectance
     unseen = tex.seen == 0
     assert unseen.any() and np.all(np.isfinite(tex.values)) and np.all(tex.values[unseen].max(axis=-1) > 0)
+    # the fill (step 8, reflectfit.pipeline.texture_fill): chosen by cross-validation, reported, and what the
+    # unseen texels hold (refilling the texture from its seen texels by the reported rule changes nothing)
+    from reflectfit.pipeline.texture_fill import fill_unseen
+
+    fill = est.diagnostics["unseen_fill"]
+    assert fill["rule"] in ("nearest", "mean", "blend") and fill["held_out_texels"] > 0
+    assert est.fill.summary() == fill and est.timings["fill"] < 5.0
+    base = est.edges.base_texture if est.edges is not None else tex      # the classical texels, which were filled
+    seen = base.seen > 0
+    again = fill_unseen(np.where(seen[..., None], base.values, 0.0), seen, est.fill, area=est.texel_area)
+    assert np.allclose(again, base.values, atol=1e-6)
+    assert np.all(np.isfinite(est.texel_area[seen])) and np.all(est.texel_area[seen] > 0)
 
 
 def test_estimate_texture_has_no_decision_of_its_own():

@@ -172,6 +172,11 @@ def test_two_colour_capture_gives_its_two_reflectances(two_colour):
     assert np.allclose(tex.values, m.weights @ m.spectra, atol=1e-6)
     assert np.array_equal(tex.seen, free.params.reflectance.seen)
     assert np.all(tex.seen[~m.seen] == 0)
+    # unseen weights by the free texture's fill rule (reflectfit.pipeline.texture_fill), from the seen weights
+    from reflectfit.pipeline.texture_fill import fill_unseen
+
+    refill = fill_unseen(np.where(m.seen[..., None], m.weights, 0.0), m.seen, free.fill, area=free.texel_area)
+    assert np.allclose(m.weights, refill, atol=1e-6)
     assert 0.99 <= m.dominant_share.sum() <= 1.0 + 1e-12
 
     de_tex = _texel_errors(est, "two", colours, 0.0)

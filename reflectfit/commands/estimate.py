@@ -171,7 +171,7 @@ def run(args):
 def _fill_words(fill):
     """The fill rule of unseen texels in a few words (params.json diagnostics ``unseen_fill``)."""
     if fill.get("rule") == "blend":
-        return "nearest seen texel fading to their mean with distance"
+        return "nearest seen texel fading with distance to the seen texels' mean"
     return "nearest seen texel" if fill.get("rule") == "nearest" else "mean of seen texels"
 
 

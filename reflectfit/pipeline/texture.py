@@ -71,12 +71,13 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    texel's S is its centre's plus the global Wiener update C Gᵀ (G C Gᵀ + N)⁻¹ (x_t/α − G S_centre) with C the
    training reflectances' covariance (G = camera bands × E); clipped to 0..1. One α for the texture: the
    count-weighted geometric mean of the centres' scales, raised if needed so that max S ≤ 1 (400–700 nm).
-8. **fill** — texels with ``seen`` = 0 keep ``seen`` = 0 and take m̄ + (x_n − m̄) exp(−d/L): x_n the spectrum of the
+8. **fill** — texels with ``seen`` = 0 keep ``seen`` = 0 and take m̄ + w(d) (x_n − m̄): x_n the spectrum of the
    nearest seen texel at distance d (Euclidean, texel units, ``scipy.ndimage.distance_transform_edt``; the u seam
    is not wrapped), m̄ the surface-area-weighted mean spectrum of the seen texels (each texel's area from its
-   pixels' footprints on the surface), L chosen per object by cross-validation on its own seen texels — a band
-   along the seen/unseen boundary held out and predicted from the rest in ΔE*ab² — among 0 (the mean), 1 … 512
-   texels and ∞ (the nearest texel) (:mod:`.texture_fill`).
+   pixels' footprints on the surface), w(d) non-increasing from 1, exponential within distance bins with a fade
+   length per bin (0 — the mean —, 1 … 1024 texels, or ∞ — the nearest texel) chosen per object by
+   cross-validation on its own seen texels: a band along the seen/unseen boundary held out and predicted from the
+   rest, in ΔE*ab² (:mod:`.texture_fill`).
 
 9. **materials** (optional, ``materials=K``) — the texture is regularised towards K reflectances and per-texel
    mixing weights, :mod:`.texture_materials`.

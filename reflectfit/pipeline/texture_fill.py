@@ -23,10 +23,10 @@ the remaining seen texels (their mean, their nearest texel and its distance). Bi
 L_b is taken that predicts the held-out texels of that bin best given w at its near edge (so that the rule chosen
 is the rule applied); the error is the mean squared CIELAB difference under D65 (ΔE*ab², a perceptual error;
 plain squared differences for values without wavelengths). Bins beyond the farthest held-out texel keep the last
-bin's L. The same rule and the same area weights then fill the free texture, the refined one and the weights of
-``--materials K``. The report gives the error that the held-out texels predict for the unseen ones (each bin's
-error weighted by the share of unseen texels at that distance) for the rule chosen, the nearest texel and the
-mean.
+bin's L. That bin-by-bin choice is greedy, so it is compared, by the error that the held-out texels predict for the
+unseen ones (each bin's error weighted by the share of unseen texels at that distance), with the nearest texel
+and with the mean, and the best of the three is the rule (ties to the per-bin one). The same rule and the same
+area weights then fill the free texture, the refined one and the weights of ``--materials K``.
 
 Nothing in one capture says what the unseen surface holds: the rule is the prediction that the seen surface
 supports best; it does not recover a pattern that the seen part does not show.
@@ -259,12 +259,17 @@ def choose_fill(values, seen_mask, *, wavelengths_nm=None, area=None, lengths=LE
         e = np.bincount(b_held, weights=error(w), minlength=n_bins) / np.maximum(count, 1)
         return float(np.sum(share * e))
 
+    err = {"per_bin": expected(rule.weight(d)), "nearest": expected(np.ones_like(d)),
+           "mean": expected(np.zeros_like(d))}
+    # the bin-by-bin choice is greedy: where the nearest texel or the mean predicts the unseen texels better as a
+    # whole (by the same held-out error, weighted by the unseen texels' distances), that rule is taken
+    pick = min(err, key=lambda k: (err[k], k != "per_bin"))
+    lengths_out = {"per_bin": tuple(chosen), "nearest": (NEAREST,), "mean": (0.0,)}[pick]
     cv = {"band_texels": band, "held_out_texels": n_held, "scored_texels": int(d.size),
           "error": "mean squared CIELAB difference under D65" if lab else "mean squared difference",
-          "expected_error": {"chosen": expected(rule.weight(d)), "nearest": expected(np.ones_like(d)),
-                             "mean": expected(np.zeros_like(d))},
+          "expected_error": {"chosen": err[pick], **err}, "chosen_from": pick,
           "unseen_share_per_bin": [float(s) for s in share]}
-    return FillRule(tuple(chosen), cv)
+    return FillRule(lengths_out, cv)
 
 
 def fill_unseen(values, seen_mask, rule=None, *, area=None):
