@@ -158,10 +158,15 @@ def describe_fill(summary):
 
 
 def _area_mean(values, mask, area):
+    """Σ a x / Σ a over the texels of ``mask`` (uniform a when ``area`` is None), in float64, in blocks."""
     w = np.ones(int(mask.sum())) if area is None else np.nan_to_num(np.asarray(area, float)[mask], nan=0.0)
     if not np.any(w > 0):
         w = np.ones_like(w)
-    return np.sum(w[:, None] * values[mask], axis=0) / np.sum(w)
+    x = values[mask]
+    total = np.zeros(x.shape[-1])
+    for i in range(0, x.shape[0], 65536):
+        total += w[i:i + 65536] @ x[i:i + 65536].astype(np.float64)
+    return total / np.sum(w)
 
 
 def _lab(xyz, white):
@@ -282,11 +287,11 @@ def fill_unseen(values, seen_mask, rule=None, *, area=None):
         return values
     rule = FillRule() if rule is None else rule
     d, (iy, ix) = distance_transform_edt(~seen_mask, return_indices=True)
-    near = values[iy, ix]
     if rule.name == "nearest":
-        return near
-    mean = _area_mean(np.asarray(values, float), seen_mask, area).astype(values.dtype)
-    w = rule.weight(d).astype(values.dtype)[..., None]
-    out = mean + w * (near - mean)
-    out[seen_mask] = values[seen_mask]
+        return values[iy, ix]
+    out = np.array(values, copy=True)
+    un = ~seen_mask
+    mean = _area_mean(values, seen_mask, area).astype(values.dtype)
+    w = rule.weight(d[un]).astype(values.dtype)[:, None]
+    out[un] = mean + w * (values[iy[un], ix[un]] - mean)
     return out
