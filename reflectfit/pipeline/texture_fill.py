@@ -30,6 +30,11 @@ area weights then fill the free texture, the refined one and the weights of ``--
 
 Nothing in one capture says what the unseen surface holds: the rule is the prediction that the seen surface
 supports best; it does not recover a pattern that the seen part does not show.
+
+References
+----------
+N. A. C. Cressie, *Statistics for Spatial Data*, rev. ed., Wiley 1993, §3.2 (simple kriging: the best linear
+predictor with a known mean and covariance).
 """
 
 import math
