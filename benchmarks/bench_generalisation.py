@@ -21,6 +21,9 @@ Reflectances (leave one *set* out: the basis's training spectra of that set are 
     one of CIE D65, A, FL11, LED-B3 in turn, **end to end with the estimated illuminant** (from the lamp's band
     values, test lamps excluded from the candidates) and its posterior carried into S.
 Cameras: the two shipped ones and a third with different filter positions (``synthetic_spectra.shifted_camera``).
+``--cameras`` runs others instead: three more designs nobody chose a setting on (``narrow``: FWHM 25 nm with gaps
+between the bands; ``box``: flat-topped band-pass filters; ``wide``: FWHM 90 nm, strongly overlapping), or a
+camera CSV of your own — how well will *your* filter set recover lamps and surfaces?
 
 Metrics: spectral angle (400–700 nm), angle after σ = 20 nm smoothing, white-point ΔE00; reflectance shape RMSE
 (best scale, 400–700 nm), body-colour ΔE00 under D65 and under A; median and 90th percentile.  Intervals:
@@ -30,6 +33,7 @@ half-widths of the estimate; width = median half-width relative to the estimate.
 Usage::
 
     PYTHONPATH=. python benchmarks/bench_generalisation.py [--quick] [--workers N] > benchmarks/RESULTS_generalisation.md
+    PYTHONPATH=. python benchmarks/bench_generalisation.py --quick --noise-free --cameras narrow,box,wide,my_camera.csv
 
 ``--quick`` uses a small subset (15–30 spectra per set; a few minutes with 2 workers on an idle 2-core machine).
 """
@@ -50,8 +54,10 @@ import numpy as np  # noqa: E402
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), ".."))
 
-from synthetic_spectra import phosphor_leds, shifted_camera, smooth_lamps, smooth_reflectances  # noqa: E402
+from synthetic_spectra import (box_camera, narrow_camera, phosphor_leds, shifted_camera, smooth_lamps,  # noqa: E402
+                               smooth_reflectances, wide_camera)
 
+from reflectfit.errors import InputError  # noqa: E402
 from reflectfit.sensors import load_camera  # noqa: E402
 from reflectfit.spectra import GRID_NM, Spectrum, named_illuminant  # noqa: E402
 from reflectfit.spectral import common as sc  # noqa: E402
@@ -66,11 +72,25 @@ SEED = 1
 NOISE_LEVELS = (0.0, 0.02)
 
 
-def cameras():
+#: The cameras of the default run (the two shipped ones and the benchmark's shifted one); ``--cameras`` may add
+#: the designs below or a user's own camera CSV.
+DEFAULT_CAMERAS = ("default", "alt", "shifted")
+DESIGNS = {"shifted": shifted_camera, "narrow": narrow_camera, "box": box_camera, "wide": wide_camera}
+
+
+def cameras(names=DEFAULT_CAMERAS):
+    """name -> Camera for shipped names (default, alt), benchmark designs (:data:`DESIGNS`) or CSV paths (SPEC §2,
+    named by the file's stem)."""
     here = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "scenes", "cameras")
-    return {"default": load_camera(os.path.join(here, "default_six_band.csv")),
-            "alt": load_camera(os.path.join(here, "alt_six_band.csv")),
-            "shifted": shifted_camera()}
+    out = {}
+    for name in names:
+        if name in ("default", "alt"):
+            out[name] = load_camera(os.path.join(here, f"{name}_six_band.csv"))
+        elif name in DESIGNS:
+            out[name] = DESIGNS[name]()
+        else:
+            out[os.path.splitext(os.path.basename(name))[0]] = load_camera(name)
+    return out
 
 
 def _noisy(v, noise, rng):
@@ -120,8 +140,7 @@ def lamp_sets(quick):
             "synthetic LED": [(f"LED {i}", e, ()) for i, e in enumerate(phosphor_leds(n_syn, SEED + 1))]}
 
 
-def run_lamps(quick, pool_map):
-    cams = cameras()
+def run_lamps(quick, pool_map, cams):
     sets = lamp_sets(quick)
     results = {}
     for set_name, lamps in sets.items():
@@ -223,8 +242,7 @@ def reflectance_case(args):
     return out
 
 
-def run_reflectances(quick, pool_map):
-    cams = cameras()
+def run_reflectances(quick, pool_map, cams):
     sets = reflectance_sets(quick)
     results = {}
     for cam_name, cam in cams.items():
@@ -259,18 +277,18 @@ def print_reflectances(results):
     print()
 
 
-def print_targets(lamps, refl):
-    """The issue's targets against the results (noise-free unless stated; all three cameras)."""
+def print_targets(lamps, refl, cams=DEFAULT_CAMERAS):
+    """The issue's targets against the results (noise-free unless stated; every camera run)."""
     print("## Targets\n")
-    print("| target | value | camera: default / alt / shifted | met |")
+    print(f"| target | value | camera: {' / '.join(cams)} | met |")
     print("|---|---|---|:---:|")
 
     def row(label, limit, values):
         ok = all(v <= limit for v in values)
         print(f"| {label} | ≤ {limit:g} | {' / '.join(f'{v:.2f}' for v in values)} | {'yes' if ok else 'no'} |")
 
-    cams = ("default", "alt", "shifted")
-    for noise, factor in ((0.0, 1.0), (0.02, 2.0)) if lamps is not None else ():
+    levels = [(n, 1.0 if n == 0 else 2.0) for n in NOISE_LEVELS]
+    for noise, factor in levels if lamps is not None else ():
         sfx = "" if noise == 0 else " (2 % noise, twice the limit)"
         for set_name in ("synthetic smooth", "smooth measured"):
             r = {c: list(lamps[(set_name, c, noise)].values()) for c in cams}
@@ -286,7 +304,7 @@ def print_targets(lamps, refl):
         r = {c: list(lamps[("synthetic LED", c, noise)].values()) for c in cams}
         row(f"synthetic LED: white ΔE00 90th{sfx}", 0.7 * factor, [_pct(r[c], "white", 90) for c in cams])
         row(f"synthetic LED: smoothed angle 90th{sfx}", 2.0 * factor, [_pct(r[c], "smoothed", 90) for c in cams])
-    for noise, factor in ((0.0, 1.0), (0.02, 2.0)) if refl is not None else ():
+    for noise, factor in levels if refl is not None else ():
         sfx = "" if noise == 0 else " (2 % noise, twice the limit)"
         rr = {c: [x for (s, cc, n), v in refl.items() if cc == c and n == noise for x in v] for c in cams}
         row(f"reflectances (all sets): RMSE median{sfx}", 0.02 * factor,
@@ -310,7 +328,18 @@ def main():
     ap.add_argument("--workers", type=int, default=1, help="processes (default 1)")
     ap.add_argument("--only", choices=("lamps", "reflectances"), default=None,
                     help="run one part (each part's tables are printed as soon as it is done)")
+    ap.add_argument("--cameras", default=",".join(DEFAULT_CAMERAS),
+                    help="comma-separated cameras: default, alt (shipped), shifted, narrow, box, wide (benchmark "
+                         f"designs), or paths to camera CSVs (SPEC §2); default {','.join(DEFAULT_CAMERAS)}")
+    ap.add_argument("--noise-free", action="store_true", help="noise-free band values only (no 2 %% rows)")
     args = ap.parse_args()
+    global NOISE_LEVELS
+    if args.noise_free:
+        NOISE_LEVELS = (0.0,)
+    try:
+        cams = cameras([c.strip() for c in args.cameras.split(",") if c.strip()])
+    except InputError as exc:
+        sys.exit(f"bench_generalisation: {exc}")
     t0 = time.perf_counter()
     if args.workers > 1:
         from multiprocessing import Pool
@@ -321,16 +350,18 @@ def main():
         pool_map = lambda f, tasks: [f(t) for t in tasks]  # noqa: E731
     lamps = refl = None
     if args.only in (None, "lamps"):
-        lamps = run_lamps(args.quick, pool_map)
+        lamps = run_lamps(args.quick, pool_map, cams)
         print_lamps(lamps)
         sys.stdout.flush()
     if args.only in (None, "reflectances"):
-        refl = run_reflectances(args.quick, pool_map)
+        refl = run_reflectances(args.quick, pool_map, cams)
         print_reflectances(refl)
     print(f"<!-- Produced by: PYTHONPATH=. python benchmarks/bench_generalisation.py{' --quick' if args.quick else ''}"
-          f"{' --only ' + args.only if args.only else ''} ({time.perf_counter() - t0:.0f} s, {args.workers} "
+          f"{' --only ' + args.only if args.only else ''}"
+          f"{' --cameras ' + args.cameras if args.cameras != ','.join(DEFAULT_CAMERAS) else ''}"
+          f"{' --noise-free' if args.noise_free else ''} ({time.perf_counter() - t0:.0f} s, {args.workers} "
           "worker(s), shared 2-core machine) -->\n")
-    print_targets(lamps, refl)
+    print_targets(lamps, refl, tuple(cams))
 
 
 if __name__ == "__main__":

@@ -88,3 +88,39 @@ def shifted_camera():
     centres = (410.0, 455.0, 500.0, 555.0, 610.0, 690.0)
     sens = np.array([qe * 0.85 * np.exp(-0.5 * ((wl - c) / s) ** 2) for c in centres])
     return Camera(wl, sens, [f"S{i + 1}" for i in range(6)], name="shifted six-band camera (benchmark)")
+
+
+def _camera(centres, sens_fn, prefix, name):
+    from reflectfit.sensors import Camera, ccd_quantum_efficiency
+
+    wl = np.arange(380.0, 780.0 + 1e-9, 5.0)
+    qe = ccd_quantum_efficiency(wl)
+    return Camera(wl, np.array([qe * sens_fn(wl, c) for c in centres]), [f"{prefix}{i + 1}" for i in range(6)],
+                  name=name)
+
+
+def narrow_camera():
+    """Six narrow interference filters (Gaussian, FWHM 25 nm, peak 0.8) at 430–680 nm every 50 nm: gaps between
+    the bands (a filter-wheel design that no setting was chosen on)."""
+    s = 25.0 / (2.0 * np.sqrt(2.0 * np.log(2.0)))
+    return _camera((430.0, 480.0, 530.0, 580.0, 630.0, 680.0),
+                   lambda wl, c: 0.8 * np.exp(-0.5 * ((wl - c) / s) ** 2), "N", "narrow-band camera (benchmark)")
+
+
+def box_camera():
+    """Six flat-topped band-pass filters (logistic cut-on / cut-off edges, 2 nm scale, 0.9 in the pass band),
+    overlapping by 10 nm, 400–720 nm."""
+    edges = {425.0: (400, 450), 470.0: (440, 500), 520.0: (490, 550), 570.0: (540, 600), 620.0: (590, 650),
+             680.0: (640, 720)}
+
+    def t(wl, c):
+        lo, hi = edges[c]
+        return 0.9 / (1 + np.exp(-(wl - lo) / 2.0)) / (1 + np.exp((wl - hi) / 2.0))
+    return _camera(tuple(edges), t, "B", "band-pass camera (benchmark)")
+
+
+def wide_camera():
+    """Six broad, strongly overlapping filters (Gaussian, FWHM 90 nm, peak 0.8) at 440–690 nm."""
+    s = 90.0 / (2.0 * np.sqrt(2.0 * np.log(2.0)))
+    return _camera((440.0, 490.0, 540.0, 590.0, 640.0, 690.0),
+                   lambda wl, c: 0.8 * np.exp(-0.5 * ((wl - c) / s) ** 2), "W", "wide-band camera (benchmark)")

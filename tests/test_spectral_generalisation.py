@@ -18,7 +18,9 @@ Subsets and bounds (noise-free band values, default camera unless stated):
   50 % on such spectra), with a median relative half-width ≤ 0.1 (about twice the held-in median: not uselessly
   wide); the estimate itself is identical with the calibration switched off;
 * regression of benchmark numbers (synthetic smooth lamps, 16, seed 3): median angle ≤ 0.5°, 90th percentile
-  white ΔE00 ≤ 0.5, and at most one lamp worse than the minimum-curvature baseline's white point by > 0.3.
+  white ΔE00 ≤ 0.5, and at most one lamp worse than the minimum-curvature baseline's white point by > 0.3;
+  on three camera designs nobody tuned on (12 smooth lamps each), median angle ≤ 1° and white 90th ≤ 1 (twice
+  the targets, for the scatter of 12 lamps).
 """
 
 import os
@@ -38,6 +40,7 @@ from reflectfit.spectral.reflectance import (estimate_reflectance, held_out_test
                                              load_reflectance_basis)
 
 sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "benchmarks"))
+import synthetic_spectra  # noqa: E402
 from synthetic_spectra import phosphor_leds, smooth_lamps, smooth_reflectances  # noqa: E402
 
 CHI2_99_6 = 16.81
@@ -182,6 +185,25 @@ def test_benchmark_subset_smooth_lamps(camera, A):
     assert np.median(angles) <= 0.5
     assert np.percentile(whites, 90) <= 0.5
     assert worse <= 1
+
+
+@pytest.mark.parametrize("design", ["narrow", "box", "wide"])
+def test_smooth_lamps_on_cameras_nobody_tuned_on(design):
+    """Smooth lamps on filter sets that no setting was chosen on (benchmarks/synthetic_spectra.py: narrow FWHM
+    25 nm with gaps between the bands, flat-topped band-pass, wide FWHM 90 nm); 12 synthetic smooth lamps of a
+    seed of their own (21).  On 80 lamps of that seed the angle median is 0.46 / 0.33 / 0.50° and the white ΔE00
+    90th percentile 0.61 / 0.23 / 0.35 (narrow / box / wide; RESULTS_generalisation.md, "Cameras nobody tuned
+    on"), at or near the issue's targets of 0.5° and 0.5; a median over 12 lamps scatters up to 0.70–0.90°
+    (97.5 % bootstrap point), so the bounds are twice the targets: a regression that doubles the error fails."""
+    cam = getattr(synthetic_spectra, f"{design}_camera")()
+    A2 = sc.band_matrix(cam)
+    angles, whites = [], []
+    for E in smooth_lamps(12, 21):
+        e = estimate_illuminant(A2 @ E, cam, n_samples=0).spectrum.values
+        angles.append(sc.spectral_angle_deg(e, E))
+        whites.append(sc.white_point_delta_e00(e, E))
+    assert np.median(angles) <= 1.0
+    assert np.percentile(whites, 90) <= 1.0
 
 
 def test_other_camera_measured_lamp_left_out(A):
