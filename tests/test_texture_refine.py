@@ -84,24 +84,33 @@ def test_render_gradient_wrt_texture_coefficients_matches_finite_difference(two_
             t.set(coef.data(mi.Float(z_np)))
             return float(dr.sum(w * t.render(16, 77), axis=None).array[0])
 
-    n = coef.T * coef.J
+    n = coef.N * coef.J                                                        # coordinates of the refined texels only
     z = mi.Float(np.zeros(n, np.float32))
     dr.enable_grad(z)
     t.set(coef.data(z))
     dr.backward(dr.sum(w * t.render(16, 77), axis=None))
     grad = np.array(dr.grad(z))
-    texels = np.flatnonzero(active.ravel())[::max(1, int(active.sum()) // 5)][:5]
+    texels = np.arange(coef.N)[::max(1, coef.N // 5)][:5]
     f0 = abs(f(np.zeros(n, np.float32)))
     h = 0.5
     for ti in texels:
         for j in (0, 1):
             e = np.zeros(n, np.float32)
-            e[j * coef.T + ti] = h
+            e[j * coef.N + ti] = h
             fd = (f(e) - f(-e)) / (2 * h)
-            ad = grad[j * coef.T + ti]
+            ad = grad[j * coef.N + ti]
             assert ad != 0.0
             assert abs(ad - fd) <= 0.02 * abs(fd) + 1e-4 * f0, (ti, j, ad, fd)
-    assert np.all(grad.reshape(coef.J, coef.T)[:, ~active.ravel()] == 0.0)     # texels not refined: no gradient
+    # the texels not refined hold the classical values whatever z, and the tensor the renderer gets is the numpy
+    # texture of the same z (float32 rounding)
+    assert coef.N == int(active.sum())
+    zr = (0.3 * np.random.default_rng(2).standard_normal(n)).astype(np.float32)
+    with dr.suspend_grad():
+        data = np.array(coef.data(mi.Float(zr))).reshape(tex0.values.shape)
+    keep = ~active
+    assert np.array_equal(data[keep], np.clip(tex0.values, 0, 1)[keep])
+    assert np.max(np.abs(data[active] - np.clip(tex0.values, 0, 1)[active])) > 1e-3      # z moves them
+    assert np.allclose(data, coef.values(zr), rtol=0, atol=1e-5)
 
 
 def test_refine_texture_needs_a_texture(tmp_path):

@@ -341,12 +341,18 @@ def boundary_texels(texel_x, texel_var, seen_mask, *, threshold=None, dilate=Non
 
 
 class _Coefficients:
-    """Whitened coordinates z (J·T,) ↔ the texture tensor data (H, W, C) = clip(S⁰ + mask · c Pᵀ, 0, 1).
+    """Whitened coordinates z (J·N,) of the N optimised texels ↔ the texture tensor data (H, W, C): clip(S⁰ +
+    c Pᵀ, 0, 1) at the optimised texels, clip(S⁰, 0, 1) elsewhere.
 
     Per texel c_t = L_t z_t with L_t = U_t⁻¹, U_t the Cholesky factor of h_t = Mᵀ V_t⁻¹ M (the texel's data
     curvature in noise units, V_t its pooled band-noise variances): a unit step in z changes the texel's band
     values by one standard deviation of its noise, the data term's curvature in z is about the identity (a
-    preconditioner for plain gradient descent), and the ridge λ_R Σ_t ‖V_t^{-½} M c_t‖² is λ_R ‖z‖²."""
+    preconditioner for plain gradient descent), and the ridge λ_R Σ_t ‖V_t^{-½} M c_t‖² is λ_R ‖z‖².
+
+    Only the optimised (``active``) texels have coordinates: the others' c is 0 and their gradient too (L_t = 0
+    there), so they are held at S⁰ without being computed. ``data`` evaluates N·C values and writes them into a
+    copy of the fixed texture (a scatter, whose backward pass gathers the N·C gradients it needs), not the H·W·C
+    values of the whole texture."""
 
     def __init__(self, texture, basis, active, M, texel_var):
         import drjit as dr
@@ -356,34 +362,47 @@ class _Coefficients:
         self.T = self.H * self.W
         self.J = basis.shape[1]
         self.active = np.asarray(active, bool).ravel()
-        inv_var = np.where(self.active[:, None],
-                           1.0 / np.nan_to_num(np.asarray(texel_var, float).reshape(self.T, -1), nan=np.inf), 0.0)
-        h = np.einsum("tk,kj,ki->tji", inv_var, M, M)                                  # (T, J, J)
-        L = np.zeros_like(h)
         act = np.flatnonzero(self.active)
+        self.act = act
+        self.N = int(act.size)
+        inv_var = 1.0 / np.nan_to_num(np.asarray(texel_var, float).reshape(self.T, -1)[act], nan=np.inf)
+        h = np.einsum("tk,kj,ki->tji", inv_var, M, M)                                  # (N, J, J)
+        L = np.zeros_like(h)
         if act.size:
             # a floor on the curvature (a share of the median texel's): texels that few pixels see (at the edge
             # of the seen area) would otherwise get huge steps
-            tr = np.trace(h[act], axis1=1, axis2=2) / self.J
+            tr = np.trace(h, axis1=1, axis2=2) / self.J
             floor = CURVATURE_FLOOR * float(np.median(tr))
-            ha = h[act] + np.maximum(floor, 1e-9 * tr)[:, None, None] * np.eye(self.J)[None]
+            ha = h + np.maximum(floor, 1e-9 * tr)[:, None, None] * np.eye(self.J)[None]
             U = np.linalg.cholesky(ha).transpose(0, 2, 1)                               # h = Uᵀ U
-            L[act] = np.linalg.inv(U)                                                    # Lᵀ h L = I
-        self.L_np = L
-        self.S0 = mi.Float(np.ascontiguousarray(texture.values, np.float32).ravel())
+            L = np.linalg.inv(U)                                                         # Lᵀ h L = I
+        self.L_np = L                                                                    # (N, J, J)
+        values = np.ascontiguousarray(texture.values, np.float32).reshape(self.T, self.Cn)
+        self.S0_np = values
+        self.S0 = mi.Float(np.clip(values, 0.0, 1.0).ravel())                            # the fixed texels
+        self.S0_act = mi.Float(values[act].ravel())
         self.L = [[mi.Float(L[:, j, i].astype(np.float32)) for i in range(self.J)] for j in range(self.J)]
         self.P = [mi.Float(basis[:, j].astype(np.float32)) for j in range(self.J)]
-        i = dr.arange(mi.UInt32, self.T * self.Cn)
-        self.texel = i // self.Cn
+        i = dr.arange(mi.UInt32, self.N * self.Cn)
+        self.texel = i // self.Cn                                                        # 0 … N−1
         self.channel = i - self.texel * self.Cn
-        dr.make_opaque(self.S0, self.texel, self.channel, *self.P, *[x for row in self.L for x in row])
+        self.index = mi.UInt32((act[:, None] * self.Cn + np.arange(self.Cn)[None, :]).ravel().astype(np.uint32))
+        dr.make_opaque(self.S0, self.S0_act, self.texel, self.channel, self.index, *self.P,
+                       *[x for row in self.L for x in row])
 
-    def c(self, z):
-        """c_t = L_t z_t: J arrays of T coefficients."""
+    def zeros(self):
+        """z = 0 (the classical texture)."""
         import drjit as dr
         import mitsuba as mi
 
-        zs = [dr.gather(mi.Float, z, dr.arange(mi.UInt32, self.T) + i * self.T) for i in range(self.J)]
+        return dr.zeros(mi.Float, self.N * self.J)
+
+    def c(self, z):
+        """c_t = L_t z_t: J arrays of N coefficients."""
+        import drjit as dr
+        import mitsuba as mi
+
+        zs = [dr.gather(mi.Float, z, dr.arange(mi.UInt32, self.N) + i * self.N) for i in range(self.J)]
         out = []
         for j in range(self.J):
             cj = self.L[j][0] * zs[0]
@@ -396,11 +415,13 @@ class _Coefficients:
         import drjit as dr
         import mitsuba as mi
 
-        S = self.S0
+        S = self.S0_act
         for j, cj in enumerate(self.c(z)):
             S = S + dr.gather(mi.Float, cj, self.texel) * dr.gather(mi.Float, self.P[j], self.channel)
         S = dr.clip(S, 0.0, 1.0)
-        return mi.TensorXf(S, shape=(self.H, self.W, self.Cn))
+        full = mi.Float(self.S0)                           # a new reference: the scatter copies the buffer
+        dr.scatter(full, S, self.index)
+        return mi.TensorXf(full, shape=(self.H, self.W, self.Cn))
 
     def regulariser(self, z, ridge):
         """λ_R ‖z‖² = λ_R Σ_t Σ_k ((M c_t)_k)² / var_tk (dimensionless, the χ² of the texels' band changes)."""
@@ -410,12 +431,14 @@ class _Coefficients:
         return ridge * dr.sum(dr.square(z)) if ridge > 0 else mi.Float(0.0)
 
     def values(self, z_np):
-        """The texture values (H, W, C) for numpy coordinates z (J·T,), float32."""
-        S0 = np.array(self.S0, np.float32).reshape(self.T, self.Cn).astype(np.float64)
+        """The texture values (H, W, C) for numpy coordinates z (J·N,), float32."""
+        S0 = self.S0_np.astype(np.float64)
         P = np.stack([np.array(p, np.float64) for p in self.P], axis=0)                 # (J, C)
-        z = np.asarray(z_np, np.float64).reshape(self.J, self.T).T                       # (T, J)
+        z = np.asarray(z_np, np.float64).reshape(self.J, self.N).T                       # (N, J)
         c = np.einsum("tji,ti->tj", self.L_np, z)
-        return np.clip(S0 + c @ P, 0.0, 1.0).astype(np.float32).reshape(self.H, self.W, self.Cn)
+        out = S0.copy()
+        out[self.act] += c @ P
+        return np.clip(out, 0.0, 1.0).astype(np.float32).reshape(self.H, self.W, self.Cn)
 
 
 def _loss_fixed(targets, coef, z, ridge):
@@ -580,7 +603,7 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
         for ti, t in enumerate(targets):
             t.prepare(reference_spp=reference_spp, spp=spp, seed=(1_000_003 * (int(seed) + 1) + 17 * ti) & 0x7FFFFFFF)
         before = check(tex0.values)
-        if int(iterations) <= 0:
+        if int(iterations) <= 0 or coef.N == 0:          # nothing to optimise: the classical texture, checked
             result.check = {"fit": {"classical": before["fit"], "refined": before["fit"]},
                             "held_out": {"classical": before["held_out"], "refined": before["held_out"]}}
             result.refined_texture = tex0
@@ -588,7 +611,7 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
             return result
 
         opt = mi.ad.SGD(lr=float(learning_rate))
-        opt["c"] = dr.zeros(mi.Float, coef.T * coef.J)
+        opt["c"] = coef.zeros()
         lr_scale = _curvature_step(targets, coef, opt, spp, float(ridge), seed)
         result.step_scale = lr_scale
         history = []

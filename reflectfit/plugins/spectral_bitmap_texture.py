@@ -177,9 +177,15 @@ class _SpectralBitmapMethods:
 
     # -- helpers ------------------------------------------------------------------------------------------
     def _update_stats(self):
+        """The mean and maximum of the values, as Dr.Jit arrays of one value: reduced where the data are, not
+        read back here (a texture refinement updates the data at every step; :meth:`mean` and :meth:`max` read
+        them back when asked for)."""
         data = dr.detach(self.m_data.array)
-        self.m_mean = float(dr.mean(data)[0]) if dr.width(data) else 0.0
-        self.m_max = float(dr.max(data)[0]) if dr.width(data) else 0.0
+        if dr.width(data):
+            self.m_mean_array, self.m_max_array = dr.mean(data), dr.max(data)
+        else:
+            self.m_mean_array, self.m_max_array = mi.Float(0.0), mi.Float(0.0)
+        self.m_mean = self.m_max = None
 
     def _wrap(self, i, n):
         """Texel index ``i`` (Int32, any value) folded into 0..n−1 by the wrap mode."""
@@ -247,9 +253,18 @@ class _SpectralBitmapMethods:
         return out / self.m_channels
 
     def mean(self):
+        if self.m_mean is None:
+            self.m_mean = float(self.m_mean_array[0])
         return self.m_mean
 
+    def mean_array(self):
+        """The mean of the values as a Dr.Jit ``Float`` of width 1 (no read-back: what a BSDF that uses it inside
+        its kernels asks for)."""
+        return self.m_mean_array
+
     def max(self):
+        if self.m_max is None:
+            self.m_max = float(self.m_max_array[0])
         return self.m_max
 
     def is_spatially_varying(self):

@@ -139,7 +139,10 @@ class _TorranceSparrowMethods:
         The means and α, β, γ are opaque (values in memory, not constants compiled into the kernels): a kernel is
         then the same for any values, so Dr.Jit reuses it (in memory and from its disk cache) when they change —
         at every step of a texture refinement, whose texture's mean changes, and for every new object."""
-        self.m_mean_reflectance = dr.detach(mi.Float(self.m_reflectance.mean()))
+        # a spectral_bitmap texture gives its mean as an array on the device (not read back at every update)
+        mean_array = getattr(self.m_reflectance, "mean_array", None)
+        self.m_mean_reflectance = dr.detach(mi.Float(mean_array() if mean_array is not None
+                                                     else self.m_reflectance.mean()))
         self.m_mean_n = dr.detach(mi.Float(self.m_n.mean()))
         dr.make_opaque(self.m_mean_reflectance, self.m_mean_n, self.m_alpha, self.m_beta, self.m_gamma)
 
