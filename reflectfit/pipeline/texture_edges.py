@@ -166,8 +166,17 @@ def edge_coverage(q, theta, d, w):
     """Mean of φ(n·q − d) over sub-points: q (T, S, 2) texel coordinates relative to the edge's texel, θ, d, w
     arrays (B,) → coverage (B, T) in 0..1 (φ(s) = clip(½ + s/w, 0, 1), n = (cos θ, sin θ))."""
     n0, n1 = np.cos(theta), np.sin(theta)
-    s = (q[None, :, :, 0] * n0[:, None, None] + q[None, :, :, 1] * n1[:, None, None] - d[:, None, None])
-    return np.clip(0.5 + s / w[:, None, None], 0.0, 1.0).mean(axis=2)
+    s = q[None, :, :, 0] * n0[:, None, None]                   # in place: the same operations, fewer temporaries
+    s += q[None, :, :, 1] * n1[:, None, None]
+    s -= d[:, None, None]
+    s /= w[:, None, None]
+    s += 0.5
+    np.clip(s, 0.0, 1.0, out=s)
+    total = s[:, :, 0].copy()                                  # the mean over the sub-points, summed in order
+    for k in range(1, s.shape[2]):
+        total += s[:, :, k]
+    total /= s.shape[2]
+    return total
 
 
 def _footprint_grid(geometry, rows, size, n):
@@ -510,17 +519,26 @@ def _upsample(values, f):
         shape = [1] * a.ndim
         shape[axis] = -1
         w = w.reshape(shape)
-        return np.take(a, i0, axis=axis) * (1 - w) + np.take(a, i1, axis=axis) * w
+        out = np.take(a, i0, axis=axis)                        # in place: a₀ (1 − w) + a₁ w, fewer temporaries
+        out *= 1 - w
+        hi = np.take(a, i1, axis=axis)
+        hi *= w
+        out += hi
+        return out
 
     return along(along(values, 0), 1)
 
 
 def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
     """(θ, d, w, χ²_edge, χ²_classical) per job, fitted together (padded to the largest neighbourhood)."""
+    from scipy.sparse import csr_matrix
+
     nb = len(jobs)
     P = max(len(j[2]) for j in jobs)
     T = q_sub.shape[0]
-    Fm = np.zeros((nb, P, T))
+    # the footprint weights of all jobs as one block-diagonal sparse matrix (nb·P, nb·T): a pixel's footprint
+    # reaches a few tens of the box's T fine texels, so a dense (nb, P, T) product would be mostly zeros
+    f_rows, f_cols, f_vals = [], [], []
     a = np.zeros((nb, P))
     h = np.zeros((nb, P))
     chi_orth = np.zeros(nb)
@@ -539,16 +557,23 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
         # dropped for both models; rows are renormalised)
         rs = np.maximum(Fb.sum(axis=1, keepdims=True), 1e-12)
         chi_c[i] = float(np.sum((x - pred_c / rs) ** 2 / v))
-        Fm[i, :n] = Fb / rs
+        rr, cc = np.nonzero(Fb)
+        f_rows.append(rr + i * P), f_cols.append(cc + i * T), f_vals.append((Fb / rs)[rr, cc])
         a[i, :n], h[i, :n] = ap, hp
         # the classical texels' mixing fraction (for the initial direction)
         dd = float(D @ D)
         a_cl[i] = (box_x - C1) @ D / max(dd, 1e-300)
 
+    Fs = csr_matrix((np.concatenate(f_vals), (np.concatenate(f_rows), np.concatenate(f_cols))),
+                    shape=(nb * P, nb * T))
+
     def loss(theta, d, w):
         c = edge_coverage(q_sub, theta, d, w)
-        pred = np.matmul(Fm, c[:, :, None])[:, :, 0]
-        return np.sum(h * (a - pred) ** 2, axis=1), pred
+        pred = (Fs @ c.ravel()).reshape(nb, P)
+        r = a - pred
+        np.square(r, out=r)
+        r *= h
+        return np.sum(r, axis=1), pred
 
     # initial direction: from the classical fraction's first moment over the box, towards C₂
     am = np.clip(a_cl, 0, 1)
