@@ -255,3 +255,31 @@ def test_new_texture_values_reuse_the_render_kernel(tmp_path, rng):
                        and k.get("operation_count", 0) > 200]           # the render, not small update kernels
             assert renders, "no render kernel launched"
             assert all(k["cache_hit"] for k in renders), [k["operation_count"] for k in renders]
+
+
+def test_texture_file_reused_while_unchanged_and_mean_on_the_device(tmp_path, rng):
+    """A second scene of the same unchanged file reuses its decoded values (``estimate``'s output renders load
+    the fitted texture four times); a file rewritten at the same path is read again. The texture's mean, used by
+    the BSDF's lobe choice, is a one-value Dr.Jit array equal to the values' mean (float32 rounding), and after
+    an update through ``mi.traverse`` it is the new values' mean without a read-back."""
+    from reflectfit.plugins import spectral_bitmap_texture as SB
+
+    grey = _asymmetric_grey(rng, 6, 9)
+    _, refl_file = _grey_pair(tmp_path, grey)
+    tex = mi.load_dict({"type": "spectral_bitmap", "filename": refl_file})
+    first = SB._LAST_READ[0]
+    assert first is not None and first[0][0] == refl_file
+    tex2 = mi.load_dict({"type": "spectral_bitmap", "filename": refl_file})
+    assert SB._LAST_READ[0] is first                                   # not decoded again
+    assert tex.mean() == pytest.approx(float(np.mean(grey)), rel=1e-5)
+    assert tex2.mean() == tex.mean()
+    write_reflectance_texture(refl_file, WL, np.repeat(0.5 * grey[..., None], WL.size, axis=-1))
+    tex3 = mi.load_dict({"type": "spectral_bitmap", "filename": refl_file})
+    assert SB._LAST_READ[0] is not first                               # rewritten: read again
+    assert tex3.mean() == pytest.approx(0.5 * float(np.mean(grey)), rel=1e-5)
+    assert isinstance(tex.mean_array(), mi.Float) and dr.width(tex.mean_array()) == 1
+    params = mi.traverse(tex)
+    params["data"] = mi.TensorXf(np.repeat(0.25 * grey[..., None], WL.size, axis=-1))
+    params.update()
+    assert float(tex.mean_array()[0]) == pytest.approx(0.25 * float(np.mean(grey)), rel=1e-5)
+    assert tex.max() == pytest.approx(0.25 * float(np.max(grey)), rel=1e-6)

@@ -146,6 +146,31 @@ def _uniform_grid(wavelengths, values):
     return grid, out.reshape(values.shape[:2] + (grid.size,))
 
 
+#: The last texture file the plugin read: ((path, inode, size, mtime ns), wavelengths, values on the uniform grid).
+_LAST_READ = [None]
+
+
+def _read_for_plugin(path):
+    """(wavelengths, values) of a reflectance texture file on the plugin's uniform wavelength grid. The last file
+    read is kept (one entry, read-only arrays) and reused while it is unchanged on disk (same inode, size and
+    modification time): ``estimate`` loads the scene of the same fitted texture several times for its output
+    renders, and decoding a large multi-channel EXR costs about a second each time."""
+    import os
+
+    st = os.stat(path)
+    key = (str(path), st.st_ino, st.st_size, st.st_mtime_ns)
+    last = _LAST_READ[0]
+    if last is not None and last[0] == key:
+        return last[1], last[2]
+    wavelengths, values, _ = read_reflectance_texture(path)
+    wavelengths, values = _uniform_grid(wavelengths, values)
+    values = np.ascontiguousarray(values, np.float32)
+    wavelengths.setflags(write=False)
+    values.setflags(write=False)
+    _LAST_READ[0] = (key, wavelengths, values)
+    return wavelengths, values
+
+
 class _SpectralBitmapMethods:
     """The methods of the texture, independent of the Mitsuba variant (copied into a subclass of the current
     variant's ``mi.Texture`` by :func:`texture_class`, as for the BSDF)."""
@@ -163,10 +188,9 @@ class _SpectralBitmapMethods:
         if self.m_wrap not in _WRAPS:
             raise ValueError(f"spectral_bitmap: wrap_mode must be one of {', '.join(_WRAPS)}")
         try:
-            wavelengths, values, _ = read_reflectance_texture(resolved)
+            wavelengths, values = _read_for_plugin(resolved)
         except Exception as exc:  # noqa: BLE001 - InputError and OpenEXR errors: Mitsuba wraps the message
             raise ValueError(f"spectral_bitmap: {exc}") from None
-        wavelengths, values = _uniform_grid(wavelengths, values)
         self.m_filename = filename
         self.m_wavelengths = wavelengths
         self.m_lambda0 = float(wavelengths[0])
