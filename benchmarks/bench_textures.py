@@ -15,7 +15,8 @@ the highlight, a painted cylinder) were added on 2026-12-17, after the method wa
 (RESULTS_textures.md, "Fresh cases").
 
     python benchmarks/bench_textures.py [--quick] [--classical] [--materials] [--refine] [--cases a,b] [--set S]
-                                        [--texture-size W H [--edge-variants]] [--command-path] [--save DIR]
+                                        [--texture-size W H [--edge-variants]] [--command-path] [--raster-truth]
+                                        [--save DIR]
 
 The default rows are ``estimate_texture``'s default: the classical texels with their sharp boundaries
 reconstructed (reflectfit.pipeline.texture_edges; "edges"). With ``--classical`` the classical texture (the one
@@ -38,6 +39,11 @@ reconstructed); a "decision" column says which it chose and the share of differi
 uniform is scored as a texture holding its one S(λ) everywhere. ``--save DIR`` writes each case's capture
 (``DIR/NAME/capture.exr``), true parameters (``truth.json``) and simulated saturation (``saturation.txt``) for the
 command itself.
+
+With ``--raster-truth`` the per-texel ΔE00 is also printed against the truth as the capture rendered it — the
+512×256 truth raster's bilinear field (``painted.raster_truth_function``) — rather than the sharp pattern: the two
+differ within about one truth texel of a boundary, which matters only for features a few texels wide
+("lines": RESULTS_textures.md, "Thin features").
 
 With ``--materials`` each case is also regularised towards K = its number of distinct colours (``estimate
 --materials K``, reflectfit.pipeline.texture_materials) and the same columns are printed for that texture, with
@@ -247,6 +253,7 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
             purity = np.ones_like(purity)
         mask = (t.seen >= 0.99) & (purity >= 0.999)
         de, _ = painted.texel_delta_e00(t, painted.truth_function(pattern, colours, softness=softness), mask)
+        de_r, _ = painted.texel_delta_e00(t, painted.raster_truth_function(tex), mask)
         vis = (GRID_NM >= 400) & (GRID_NM <= 700)
         a, b = p.illuminant(GRID_NM)[vis], truth.illuminant(GRID_NM)[vis]
         angle = float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
@@ -262,7 +269,9 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
                 out["seen only"] = _rel_rmse(r_est, r_true[label], m & (frac > 0.9))
         row = {"case": name, "variant": which, "gamma_err_pct": 100 * (p.gamma / truth.gamma - 1),
                "E_angle_deg": angle, "texels": int(mask.sum()), "dE_median": float(np.median(de)),
-               "dE_p95": float(np.percentile(de, 95)), "new_view_pct": 100 * out["new view+light"],
+               "dE_p95": float(np.percentile(de, 95)),
+               "dE_raster": (float(np.median(de_r)), float(np.percentile(de_r, 95))),
+               "new_view_pct": 100 * out["new view+light"],
                "new_view_seen_pct": 100 * out["seen only"], "new_illuminant_pct": 100 * out["new illuminant A"],
                "size": e.diagnostics["texture_size"], "seconds": secs, "decision": decision}
         if getattr(e, "materials", None) is not None:
@@ -292,6 +301,9 @@ def main(argv=None):
     ap.add_argument("--command-path", action="store_true",
                     help="estimate as `reflectfit estimate` does by default (estimate_object, kind auto: the "
                          "uniform/textured decision, refinement, sharp edges) and print the decision")
+    ap.add_argument("--raster-truth", action="store_true",
+                    help="also print the ΔE00 median / p95 against the truth as it was rendered (the 512×256 truth "
+                         "raster's bilinear field, painted.raster_truth_function) instead of the sharp pattern")
     ap.add_argument("--save", default=None, metavar="DIR",
                     help="write each case's capture, true parameters and saturation to DIR/NAME/")
     ap.add_argument("--texture-size", type=int, nargs=2, metavar=("W", "H"), default=None,
@@ -310,6 +322,8 @@ def main(argv=None):
     if args.set:
         cases = [c for c in cases if c[4] in args.set.split(",")]
     extra = " ΔE00 to free (median / p95) |" if args.materials else ""
+    if args.raster_truth:
+        extra += " ΔE00 vs rendered truth (median / p95) |"
     if args.refine:
         extra += " refined texels | held-out χ²/value classical → refined | peak RSS MiB |"
     kinds = args.materials or args.refine or args.classical or args.edge_variants
@@ -317,7 +331,8 @@ def main(argv=None):
     print("| case | set | texture |" + dec + (" texture kind |" if kinds else "") + " γ err % | E angle ° | texels "
           "| ΔE00 median | ΔE00 p95 | new view+light % | new view+light, seen surface % | new illuminant % | "
           "estimate s |" + extra)
-    print("|---" * (12 + args.command_path + bool(kinds) + args.materials + 3 * args.refine) + "|")
+    print("|---" * (12 + args.command_path + bool(kinds) + args.materials + args.raster_truth + 3 * args.refine)
+          + "|")
     with tempfile.TemporaryDirectory() as d:
         for name, pattern, colours, softness, which, *scene in cases:
             for r in run_case(name, pattern, colours, softness, Path(d), materials=args.materials,
@@ -330,6 +345,8 @@ def main(argv=None):
                 if args.materials:
                     res = (f" {r['residual']['median']:.2f} / {r['residual']['p95']:.2f} |" if "residual" in r
                            else " — |")
+                if args.raster_truth:
+                    res += f" {r['dE_raster'][0]:.2f} / {r['dE_raster'][1]:.2f} |"
                 if args.refine:
                     if "refinement" in r:
                         ref = r["refinement"]

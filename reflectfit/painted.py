@@ -200,3 +200,34 @@ def truth_function(pattern, colours, *, softness=0.0):
 
 
 __all__.append("truth_function")
+
+
+def raster_truth_function(texture):
+    """``truth_fn(u, v, wavelengths_nm)`` for :func:`texel_delta_e00`: the reflectance a render of ``texture``
+    (a :class:`~reflectfit.textures.ReflectanceTexture`, e.g. :func:`painted_texture`'s) shows at (u, v) — its
+    bilinear field, texel centres at ((x + ½)/W, (y + ½)/H), wrapped in u and v, as the ``spectral_bitmap`` plugin
+    filters it (its default filter and wrap mode).
+
+    A pattern sampled at texel centres is held at the raster's resolution: a boundary ramps over one texel of the
+    raster, a line a few texels wide (``"lines"``) keeps its full colour only between its first and last texel
+    centres. Against this truth an estimate is scored on what the capture could show, :func:`truth_function`'s
+    sharp pattern on what was meant."""
+    W, H = texture.width, texture.height
+    values = np.asarray(texture.values, float)
+    wl0 = np.asarray(texture.wavelengths_nm, float)
+
+    def fn(u, v, wavelengths_nm):
+        x = np.asarray(u, float) * W - 0.5
+        y = np.asarray(v, float) * H - 0.5
+        x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
+        tx, ty = x - x0, y - y0
+        out = 0.0
+        for dx, wx in ((0, 1.0 - tx), (1, tx)):
+            for dy, wy in ((0, 1.0 - ty), (1, ty)):
+                out = out + (wx * wy)[:, None] * values[np.mod(y0 + dy, H), np.mod(x0 + dx, W)]
+        wl = np.asarray(wavelengths_nm, float)
+        return np.stack([np.interp(wl, wl0, row) for row in out]) if not np.array_equal(wl, wl0) else out
+    return fn
+
+
+__all__.append("raster_truth_function")
