@@ -137,10 +137,14 @@ def main(argv=None):
         return out
 
     tx._denoise = recording
+    from reflectfit.pipeline import texture_edges as te
+
     for item in args.set:
         key, value = item.split("=", 1)
-        setattr(tx, key, type(getattr(tx, key))(value))
-        print(f"texture.{key} = {getattr(tx, key)!r}")
+        mod = tx if hasattr(tx, key) else te
+        old = getattr(mod, key)
+        setattr(mod, key, (value not in ("0", "False", "false")) if isinstance(old, bool) else type(old)(value))
+        print(f"{mod.__name__}.{key} = {getattr(mod, key)!r}")
     with tempfile.TemporaryDirectory() as d:
         tex, _ = painted.painted_texture(pattern, colours, size=(512, 256), softness=softness)
         truth = painted.textured_params(Path(d) / "truth.exr", tex)
@@ -215,7 +219,7 @@ def main(argv=None):
                  _texture_scores(e.params.reflectance, fn, pattern, softness, ratio, wl)))
     profiles.append(("6 sharp edges", e.params.reflectance))
     print(f"edges: {e.edges.boundary_texels} boundary texels, {e.edges.fitted_texels} fitted (two colours found), "
-          f"{e.edges.accepted_texels} accepted")
+          f"{e.edges.accepted_texels} accepted ({getattr(e.edges, 'strip_texels', 0)} strips)")
     if pattern == "lines":
         bins = np.arange(-3.0, 3.01, 0.5)
         print("\nShare of the line's colour across a line, by distance from its centre (classical texels; the "

@@ -70,7 +70,8 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["EdgeResult", "reconstruct_edges", "apply_edge_reconstruction", "edge_coverage", "default_factor", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS",
-           "COLOUR_RADIUS", "MIN_COLOUR_TEXELS", "MIN_WIDTH", "MAX_WIDTH", "ACCEPT_RATIO", "FOOTPRINT_POINTS",
+           "COLOUR_RADIUS", "MIN_COLOUR_TEXELS", "THIN_FEATURES", "MIN_STRIP_HALF_WIDTH", "strip_coverage",
+           "MIN_WIDTH", "MAX_WIDTH", "ACCEPT_RATIO", "FOOTPRINT_POINTS",
            "BOUNDARY_DILATE", "SEEN_MIN"]
 
 #: Fine texels per classical texel along u and along v of the output raster.
@@ -82,6 +83,11 @@ NEIGHBOURHOOD_TEXELS = 3
 COLOUR_RADIUS = 5
 #: Least number of non-boundary texels of the second colour within :data:`COLOUR_RADIUS`.
 MIN_COLOUR_TEXELS = 4
+#: Whether a boundary texel is also fitted by a strip of a third colour across C₁ (a line a few texels wide, whose
+#: colour has no interior texel): :func:`strip_coverage`, its colour from the window's texels.
+THIN_FEATURES = True
+#: Least half-width of a strip (classical texels).
+MIN_STRIP_HALF_WIDTH = 0.25
 #: Bounds of the ramp width w (classical texels).
 MIN_WIDTH = 0.1
 MAX_WIDTH = 2.0
@@ -129,6 +135,8 @@ class EdgeResult:
     boundary_texels: int = 0
     fitted_texels: int = 0
     accepted_texels: int = 0
+    #: Of those, the ones whose model is a strip (a thin feature, :data:`THIN_FEATURES`).
+    strip_texels: int = 0
     chi2: dict = field(default_factory=dict)
     width_median: float = math.nan
     accepted: np.ndarray = None
@@ -148,6 +156,7 @@ class EdgeResult:
         return {"factor": int(self.factor), "written_factor": int(self.written_factor), "written_as": self.written_as,
                 "boundary_texels": int(self.boundary_texels),
                 "fitted_texels": int(self.fitted_texels), "accepted_texels": int(self.accepted_texels),
+                "strip_texels": int(self.strip_texels),
                 "chi2": {k: float(v) for k, v in self.chi2.items()},
                 "width_median_texels": None if not np.isfinite(self.width_median) else float(self.width_median),
                 "seconds": round(float(self.seconds), 2)}
@@ -168,6 +177,16 @@ def edge_coverage(q, theta, d, w):
     n0, n1 = np.cos(theta), np.sin(theta)
     s = (q[None, :, :, 0] * n0[:, None, None] + q[None, :, :, 1] * n1[:, None, None] - d[:, None, None])
     return np.clip(0.5 + s / w[:, None, None], 0.0, 1.0).mean(axis=2)
+
+
+def strip_coverage(q, theta, d, h, w):
+    """Mean over sub-points of φ(s − d + h) − φ(s − d − h), s = n·q: a strip of half-width h centred at signed
+    distance d, the same ramp φ (width w) on both sides. q (T, S, 2), θ, d, h, w arrays (B,) → coverage (B, T)."""
+    n0, n1 = np.cos(theta), np.sin(theta)
+    s = (q[None, :, :, 0] * n0[:, None, None] + q[None, :, :, 1] * n1[:, None, None] - d[:, None, None])
+    ww = w[:, None, None]
+    c = np.clip(0.5 + (s + h[:, None, None]) / ww, 0.0, 1.0) - np.clip(0.5 + (s - h[:, None, None]) / ww, 0.0, 1.0)
+    return np.clip(c, 0.0, 1.0).mean(axis=2)
 
 
 def _footprint_grid(geometry, rows, size, n):
@@ -279,7 +298,11 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
         lab = np.where(d2 < best, i, lab)
         best = np.minimum(best, d2)
     interior = valid & ~boundary
+    lab_all = np.where(valid, lab, -1)
     lab = np.where(interior, lab, -1)
+    # each texel's distance from every colour in noise units is not needed; for a thin feature the texel of a
+    # window farthest from its main colour (RMS over bands in units of the texel noise) names the feature's colour
+    sd = np.sqrt(np.where(valid[..., None], np.maximum(tv, 1e-300), np.inf))
 
     # pixels: body values, variances, footprints in fine texel coordinates -------------------------------------
     a_n, b_n = estimate.noise
@@ -330,24 +353,33 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
     own = (np.abs(q_cen[:, 0]) < 0.5) & (np.abs(q_cen[:, 1]) < 0.5)                # b's own fine texels
 
     cand = np.argwhere(boundary) if tree is not None else np.zeros((0, 2), int)
-    fitted = 0
+    fitted = strips = 0
     for start in range(0, len(cand), _CHUNK):
         chunk = cand[start:start + _CHUNK]
-        jobs = []
+        jobs, strip_jobs = [], []
         for by, bx in chunk:
             y0, y1 = max(by - COLOUR_RADIUS, 0), min(by + COLOUR_RADIUS + 1, H)
             x0, x1 = max(bx - COLOUR_RADIUS, 0), min(bx + COLOUR_RADIUS + 1, W)
             win = lab[y0:y1, x0:x1]
             counts = np.bincount(win[win >= 0].ravel(), minlength=len(centres))
             order = np.argsort(counts)[::-1]
-            if len(order) < 2 or counts[order[1]] < MIN_COLOUR_TEXELS:
+            if counts[order[0]] == 0:
                 continue
-            l1, l2 = order[0], order[1]
-            sel1, sel2 = win == l1, win == l2
+            l1 = order[0]
+            sel1 = win == l1
             C1 = np.median(tx[y0:y1, x0:x1][sel1], axis=0)
-            C2 = np.median(tx[y0:y1, x0:x1][sel2], axis=0)
             S1 = np.median(values0[y0:y1, x0:x1][sel1], axis=0)
-            S2 = np.median(values0[y0:y1, x0:x1][sel2], axis=0)
+            edge_colour = len(order) >= 2 and counts[order[1]] >= MIN_COLOUR_TEXELS
+            # a thin feature (THIN_FEATURES): its own colour has no interior texels; it is named by the window's
+            # texel farthest from C₁ (noise units), and held by the window's texels of that texel's colour
+            dist = np.sqrt(np.mean(((tx[y0:y1, x0:x1] - C1) / sd[y0:y1, x0:x1]) ** 2, axis=-1))
+            dist = np.where(lab_all[y0:y1, x0:x1] >= 0, np.nan_to_num(dist), -1.0)
+            l3 = lab_all[y0:y1, x0:x1].ravel()[int(np.argmax(dist))]
+            # (not where that colour is the second region's: a boundary between two regions is the edge's)
+            thin_colour = (THIN_FEATURES and l3 >= 0 and l3 != l1 and float(np.max(dist)) > 3.0
+                           and not (edge_colour and l3 == order[1]))
+            if not edge_colour and not thin_colour:
+                continue
             pix = tree.query_ball_point([bx, by], r=R + 0.5, p=np.inf)
             if len(pix) < 6:
                 continue
@@ -357,19 +389,42 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
                 continue                                       # at the texture's border (the u seam): not fitted
             Fb = _local_operator(X_pix[pix], Y_pix[pix], origin, side)
             box_x = tx_fine[int(origin[1]):int(origin[1]) + side, int(origin[0]):int(origin[0]) + side].reshape(-1, K)
-            jobs.append((by, bx, pix, Fb, C1, C2, S1, S2, box_x))
-        if not jobs:
+            if edge_colour:
+                sel2 = win == order[1]
+                C2 = np.median(tx[y0:y1, x0:x1][sel2], axis=0)
+                S2 = np.median(values0[y0:y1, x0:x1][sel2], axis=0)
+                jobs.append((by, bx, pix, Fb, C1, C2, S1, S2, box_x))
+            if thin_colour:
+                sel3 = lab_all[y0:y1, x0:x1] == l3
+                C3 = np.median(tx[y0:y1, x0:x1][sel3], axis=0)
+                S3 = np.median(values0[y0:y1, x0:x1][sel3], axis=0)
+                strip_jobs.append((by, bx, pix, Fb, C1, C3, S1, S3, box_x))
+        if not jobs and not strip_jobs:
             continue
-        fitted += len(jobs)
-        res = _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen)
-        for (by, bx, pix, Fb, C1, C2, S1, S2, box_x), (theta, d, w, chi_e, chi_c) in zip(jobs, res):
+        # per boundary texel the better of its edge and its strip (Akaike: a strip has one parameter more)
+        best = {}
+        for kind, todo in (("edge", jobs), ("strip", strip_jobs)):
+            if not todo:
+                continue
+            res = _fit_chunk(todo, x_pix, v_pix, q_sub, q_cen, strip=kind == "strip")
+            for job, (theta, d, w, chi_e, chi_c, hw) in zip(todo, res):
+                score = chi_e + (2.0 if kind == "strip" else 0.0)
+                key = (job[0], job[1])
+                if key not in best or score < best[key][0]:
+                    best[key] = (score, job, (theta, d, w, chi_e, chi_c, hw), kind)
+        fitted += len(best)
+        for _, (by, bx, pix, Fb, C1, C2, S1, S2, box_x), (theta, d, w, chi_e, chi_c, hw), kind in best.values():
             if not (chi_e < ACCEPT_RATIO * chi_c and w < MAX_WIDTH * 0.999):
                 continue
             accepted[by, bx] = True
+            strips += kind == "strip"
             widths.append(w)
             chi_cl_sum += chi_c
             chi_e_sum += chi_e
-            cov = edge_coverage(q_sub[own], np.array([theta]), np.array([d]), np.array([w]))[0]
+            if kind == "strip":
+                cov = strip_coverage(q_sub[own], np.array([theta]), np.array([d]), np.array([hw]), np.array([w]))[0]
+            else:
+                cov = edge_coverage(q_sub[own], np.array([theta]), np.array([d]), np.array([w]))[0]
             block = S1[None, :] + cov[:, None] * (S2 - S1)[None, :]
             if keep_size:                              # the fine texels' area average: the texel's coverage
                 out_values[by, bx] = block.mean(axis=0)
@@ -390,7 +445,7 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
     else:
         texture = tex0                                 # nothing sharp: the texture as it was, at its own size
     return EdgeResult(base_texture=tex0, texture=texture, boundary_texels=int(boundary.sum()), fitted_texels=int(fitted),
-                      accepted_texels=int(accepted.sum()), chi2={"classical": chi_cl_sum, "edge": chi_e_sum},
+                      accepted_texels=int(accepted.sum()), strip_texels=int(strips), chi2={"classical": chi_cl_sum, "edge": chi_e_sum},
                       width_median=float(np.median(widths)) if widths else math.nan, accepted=accepted, factor=f,
                       written_factor=written, written_as=keep_size or "fine", seconds=time.perf_counter() - t_start)
 
@@ -515,8 +570,9 @@ def _upsample(values, f):
     return along(along(values, 0), 1)
 
 
-def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
-    """(θ, d, w, χ²_edge, χ²_classical) per job, fitted together (padded to the largest neighbourhood)."""
+def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen, *, strip=False):
+    """(θ, d, w, χ²_model, χ²_classical, h) per job, fitted together (padded to the largest neighbourhood): a
+    straight edge (h NaN), or with ``strip`` a strip of C₂ on C₁ (:func:`strip_coverage`)."""
     nb = len(jobs)
     P = max(len(j[2]) for j in jobs)
     T = q_sub.shape[0]
@@ -545,48 +601,69 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
         dd = float(D @ D)
         a_cl[i] = (box_x - C1) @ D / max(dd, 1e-300)
 
-    def loss(theta, d, w):
-        c = edge_coverage(q_sub, theta, d, w)
-        pred = np.matmul(Fm, c[:, :, None])[:, :, 0]
+    def coverage(p):
+        if strip:
+            return strip_coverage(q_sub, p[:, 0], p[:, 1], np.exp(p[:, 2]), np.exp(p[:, 3]))
+        return edge_coverage(q_sub, p[:, 0], p[:, 1], np.exp(p[:, 2]))
+
+    def loss(p):
+        pred = np.matmul(Fm, coverage(p)[:, :, None])[:, :, 0]
         return np.sum(h * (a - pred) ** 2, axis=1), pred
 
-    # initial direction: from the classical fraction's first moment over the box, towards C₂
     am = np.clip(a_cl, 0, 1)
-    dm = am - am.mean(axis=1, keepdims=True)
-    gx = dm @ q_cen[:, 0]
-    gy = dm @ q_cen[:, 1]
-    theta = np.arctan2(gy, gx)
-    w = np.full(nb, 0.5)
-    best_l, best_d = np.full(nb, np.inf), np.zeros(nb)
-    best_t = theta.copy()
-    for dt in (-0.35, 0.0, 0.35):
-        for d0 in np.linspace(-2.0, 2.0, 9):
-            l, _ = loss(theta + dt, np.full(nb, d0), w)
-            better = l < best_l
-            best_l[better], best_d[better], best_t[better] = l[better], d0, theta[better] + dt
-    p = np.stack([best_t, best_d, np.log(w)], axis=1)
-    lo = np.array([-np.inf, -3.0, math.log(MIN_WIDTH)])
-    hi = np.array([np.inf, 3.0, math.log(MAX_WIDTH)])
+    if strip:
+        # initial direction: the strip's normal is the minor axis of the classical fraction's second moments about
+        # its centroid (a strip spreads along itself); its centre the centroid's offset along the normal
+        wsum = np.maximum(am.sum(axis=1), 1e-12)
+        mx, my = (am @ q_cen[:, 0]) / wsum, (am @ q_cen[:, 1]) / wsum
+        dx, dy = q_cen[None, :, 0] - mx[:, None], q_cen[None, :, 1] - my[:, None]
+        cxx, cyy, cxy = (am * dx * dx).sum(1) / wsum, (am * dy * dy).sum(1) / wsum, (am * dx * dy).sum(1) / wsum
+        theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy) + 0.5 * math.pi         # the minor axis
+        dc0 = mx * np.cos(theta) + my * np.sin(theta)
+        grid = [(dt, dc0 + dd, hh) for dt in (-0.2, 0.0, 0.2) for dd in (-0.5, 0.0, 0.5)
+                for hh in (0.5, 1.0, 1.5, 2.0)]
+        p0 = lambda t, g: np.stack([t + g[0], g[1], np.full(nb, math.log(g[2])), np.full(nb, math.log(0.5))], 1)
+        lo = np.array([-np.inf, -3.0, math.log(MIN_STRIP_HALF_WIDTH), math.log(MIN_WIDTH)])
+        hi = np.array([np.inf, 3.0, math.log(NEIGHBOURHOOD_TEXELS), math.log(MAX_WIDTH)])
+    else:
+        # initial direction: from the classical fraction's first moment over the box, towards C₂
+        dm = am - am.mean(axis=1, keepdims=True)
+        theta = np.arctan2(dm @ q_cen[:, 1], dm @ q_cen[:, 0])
+        grid = [(dt, np.full(nb, d0)) for dt in (-0.35, 0.0, 0.35) for d0 in np.linspace(-2.0, 2.0, 9)]
+        p0 = lambda t, g: np.stack([t + g[0], g[1], np.full(nb, math.log(0.5))], 1)
+        lo = np.array([-np.inf, -3.0, math.log(MIN_WIDTH)])
+        hi = np.array([np.inf, 3.0, math.log(MAX_WIDTH)])
+    best_l, p = np.full(nb, np.inf), None
+    for g in grid:
+        q = p0(theta, g)
+        l, _ = loss(q)
+        if p is None:
+            p = q.copy()
+        better = l < best_l
+        best_l[better], p[better] = l[better], q[better]
+    p = np.clip(p, lo, hi)
+    npar = p.shape[1]
     lam = np.full(nb, 1e-2)
-    cur, pred0 = loss(p[:, 0], p[:, 1], np.exp(p[:, 2]))
-    eps = np.array([1e-3, 1e-3, 1e-3])
+    cur, pred0 = loss(p)
+    eps = 1e-3
     for _ in range(LM_ITERATIONS):
-        J = np.zeros((nb, P, 3))
-        for k in range(3):
+        J = np.zeros((nb, P, npar))
+        for k in range(npar):
             q = p.copy()
-            q[:, k] += eps[k]
-            _, pk = loss(q[:, 0], q[:, 1], np.exp(q[:, 2]))
-            J[:, :, k] = (pk - pred0) / eps[k]
+            q[:, k] += eps
+            _, pk = loss(q)
+            J[:, :, k] = (pk - pred0) / eps
         r = a - pred0
         JtJ = np.einsum("bpi,bp,bpj->bij", J, h, J)
         Jtr = np.einsum("bpi,bp,bp->bi", J, h, r)
-        step = np.linalg.solve(JtJ + lam[:, None, None] * (np.einsum("bii->bi", JtJ)[:, :, None] * np.eye(3)
-                                                            + 1e-9 * np.eye(3)), Jtr[:, :, None])[:, :, 0]
+        step = np.linalg.solve(JtJ + lam[:, None, None] * (np.einsum("bii->bi", JtJ)[:, :, None] * np.eye(npar)
+                                                            + 1e-9 * np.eye(npar)), Jtr[:, :, None])[:, :, 0]
         new = np.clip(p + step, lo, hi)
-        l_new, pred_new = loss(new[:, 0], new[:, 1], np.exp(new[:, 2]))
+        l_new, pred_new = loss(new)
         ok = l_new < cur
         p[ok], cur[ok], pred0[ok] = new[ok], l_new[ok], pred_new[ok]
         lam = np.where(ok, lam * 0.3, lam * 10.0)
     chi_e = cur + chi_orth
-    return [(float(p[i, 0]), float(p[i, 1]), float(math.exp(p[i, 2])), float(chi_e[i]), float(chi_c[i]))
-            for i in range(nb)]
+    w_col = 3 if strip else 2
+    return [(float(p[i, 0]), float(p[i, 1]), float(math.exp(p[i, w_col])), float(chi_e[i]), float(chi_c[i]),
+             float(math.exp(p[i, 2])) if strip else math.nan) for i in range(nb)]
