@@ -9,7 +9,7 @@ a smooth four-colour blend is left as it was.
 import numpy as np
 import pytest
 
-from test_pipeline_texture import CASES, _capture
+from test_pipeline_texture import CASES, SCENE, _capture
 
 
 def test_edge_coverage_is_the_area_fraction_of_the_ramp():
@@ -280,3 +280,95 @@ def test_sharp_edges_option_checks():
     with pytest.raises(InputError, match="--sharp-edges applies to a textured estimate"):
         check_options("uniform", sharp_edges=True)
     assert check_options("auto", sharp_edges=False) == [] and check_options("textured", materials=2) == ["--materials"]
+
+
+def _line_errors(tex, truth_tex, pattern):
+    """ΔE00 (against the truth as rendered) of the texels of ``tex`` seen fully and lying wholly inside a line,
+    and of those wholly inside the background."""
+    from reflectfit import painted
+
+    purity, label = painted.region_purity(pattern, (tex.width, tex.height))
+    mask = (np.asarray(tex.seen) >= 0.99) & (purity >= 0.999)
+    de, _ = painted.texel_delta_e00(tex, painted.raster_truth_function(truth_tex), mask)
+    lab = label[mask]
+    return de[lab == 1], de[lab == 0]
+
+
+@pytest.mark.slow
+def test_thin_lines_keep_their_colour(tmp_path, monkeypatch):
+    """Lines about 3 pixels wide (the bench's lines-thin pattern at twice its width and period on a 128×96 capture):
+    every texel of such a line is a boundary texel, so its colour has no interior texel and the two-colour edge
+    has no second colour; without the strip model the written (2× finer) texture holds the classical texels
+    sampled bilinearly, blurred towards the background. With it the lines' texels must keep their colour.
+    Measured (2026-12-17, seed 3): line texels' ΔE00 median 2.91 with strips, 10.26 without; background 95th
+    percentile BG_ON / BG_OFF. Bounds: line median ≤ 5.0 (the fix; the failure is twice that), and the fix at
+    least halves it; the background's 95th percentile not worse than without strips + 0.3."""
+    from reflectfit import painted
+    from reflectfit.forward import simulate
+    from reflectfit.pipeline import texture_edges
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.sensors import default_camera
+
+    monkeypatch.setattr(painted, "LINE_WIDTH_V", 0.022)
+    monkeypatch.setattr(painted, "LINE_PERIOD_V", 0.11)
+    colours = ["yellow", "purplish blue"]
+    text = SCENE.read_text().replace('name="width" value="256"', 'name="width" value="128"') \
+        .replace('name="height" value="192"', 'name="height" value="96"')
+    scene = tmp_path / "painted_128.xml"
+    scene.write_text(text)
+    truth_tex, _ = painted.painted_texture("lines", colours, size=(512, 256))
+    truth = painted.textured_params(tmp_path / "truth_reflectance.exr", truth_tex)
+    cam = default_camera()
+    cap, _, info = simulate(scene, cam, truth, spp=128, seed=3, full_well=8000, read_noise=3)
+    est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], sharp_edges=False)
+    results = {}
+    for thin in (True, False):
+        monkeypatch.setattr(texture_edges, "THIN_FEATURES", thin)
+        edges = texture_edges.reconstruct_edges(est, [cap], cam)
+        results[thin] = (edges,) + _line_errors(edges.texture, truth_tex, "lines")
+    edges, line, background = results[True]
+    _, line_off, background_off = results[False]
+    assert edges.strip_texels > 0 and results[False][0].strip_texels == 0
+    print("line median", np.median(line), np.median(line_off), "background p95", np.percentile(background, 95),
+          np.percentile(background_off, 95))
+    assert np.median(line) <= 5.0, (np.median(line), np.median(line_off))
+    assert np.median(line) <= 0.5 * np.median(line_off), (np.median(line), np.median(line_off))
+    assert np.percentile(background, 95) <= np.percentile(background_off, 95) + 0.3, \
+        (np.percentile(background, 95), np.percentile(background_off, 95))
+
+
+
+def test_strip_coverage_is_two_edges():
+    """A strip of half-width h at d is the half-plane beyond d − h less the half-plane beyond d + h (also when its
+    ramps overlap, 2h < w), within 0..1; a strip wider than the box covers what the edge at d − h covers."""
+    from reflectfit.pipeline.texture_edges import edge_coverage, strip_coverage
+
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-3, 3, size=(50, 16, 2))
+    for theta, d, h, w in ((0.3, 0.2, 0.8, 0.5), (2.0, -1.0, 1.5, 1.0), (1.1, 0.0, 0.25, 0.5), (0.7, 0.3, 0.1, 2.0)):
+        t, dd, hh, ww = (np.array([v]) for v in (theta, d, h, w))
+        ref = edge_coverage(q, t, dd - hh, ww) - edge_coverage(q, t, dd + hh, ww)
+        got = strip_coverage(q, t, dd, hh, ww)
+        np.testing.assert_allclose(got, ref, atol=1e-12)
+        assert np.all((got >= 0) & (got <= 1))
+    wide = strip_coverage(q, np.array([0.4]), np.array([10.0]), np.array([9.0]), np.array([0.5]))
+    np.testing.assert_allclose(wide, edge_coverage(q, np.array([0.4]), np.array([1.0]), np.array([0.5])), atol=1e-12)
+
+
+def test_strip_jacobian_against_finite_differences():
+    from reflectfit.pipeline.texture_edges import _strip_jacobian, strip_coverage
+
+    rng = np.random.default_rng(1)
+    q = rng.uniform(-3, 3, size=(40, 64, 2))
+    p = np.array([[0.4, 0.3, np.log(0.9), np.log(0.7)], [2.2, -0.8, np.log(1.6), np.log(1.4)]])
+    c, J = _strip_jacobian(q, p)
+    np.testing.assert_allclose(c, strip_coverage(q, p[:, 0], p[:, 1], np.exp(p[:, 2]), np.exp(p[:, 3])), atol=1e-12)
+    for k in range(4):
+        e = np.zeros(4)
+        e[k] = 1e-6
+        fd = (_strip_jacobian(q, p + e)[0] - _strip_jacobian(q, p - e)[0]) / 2e-6
+        # the coverage is piecewise linear: central differences agree to rounding except for a texel with a
+        # sub-point within ±1e-6 of a kink, off by at most that sub-point's share (1/64) of its slope (measured:
+        # ≤ 2 of the 80 values per parameter, ≤ 0.0035)
+        err = np.abs(J[:, :, k] - fd)
+        assert np.mean(err < 1e-6) >= 0.95 and err.max() < 0.05, (k, err.max())

@@ -180,13 +180,47 @@ def edge_coverage(q, theta, d, w):
 
 
 def strip_coverage(q, theta, d, h, w):
-    """Mean over sub-points of φ(s − d + h) − φ(s − d − h), s = n·q: a strip of half-width h centred at signed
-    distance d, the same ramp φ (width w) on both sides. q (T, S, 2), θ, d, h, w arrays (B,) → coverage (B, T)."""
-    n0, n1 = np.cos(theta), np.sin(theta)
-    s = (q[None, :, :, 0] * n0[:, None, None] + q[None, :, :, 1] * n1[:, None, None] - d[:, None, None])
-    ww = w[:, None, None]
-    c = np.clip(0.5 + (s + h[:, None, None]) / ww, 0.0, 1.0) - np.clip(0.5 + (s - h[:, None, None]) / ww, 0.0, 1.0)
-    return np.clip(c, 0.0, 1.0).mean(axis=2)
+    """Mean over sub-points of φ(s − d + h) − φ(s − d − h), s = n·q: a strip of half-width h ≥ 0 centred at signed
+    distance d, the same ramp φ (width w) on both sides — the edge at d − h less the edge at d + h (φ is
+    non-decreasing, so the difference lies in 0..1). q (T, S, 2), θ, d, h, w arrays (B,) → coverage (B, T)."""
+    p = np.stack([theta, d, np.log(np.maximum(h, 1e-300)), np.log(w)], axis=1)
+    return _strip_parts(q, p)[0]
+
+
+def _strip_parts(q, p):
+    """The arrays of :func:`strip_coverage` and :func:`_strip_jacobian` at p = (θ, d, log h, log w) (B, 4), laid
+    out (S, B, T) so that the means over the S sub-points are sums of S planes: (c (B, T), u, u + r, u − r)."""
+    dt = q.dtype
+    theta, d, h, w = (np.asarray(x, dt) for x in (p[:, 0], p[:, 1], np.exp(p[:, 2]), np.exp(p[:, 3])))
+    qx, qy = q[:, :, 0].T[:, None, :], q[:, :, 1].T[:, None, :]                 # (S, 1, T)
+    wi = (1.0 / w)[None, :, None]
+    u = qx * np.cos(theta)[None, :, None] + qy * np.sin(theta)[None, :, None]
+    u -= d[None, :, None]
+    u *= wi
+    u += 0.5
+    r = (h / w)[None, :, None]
+    hi, lo = u + r, u - r
+    c = (np.clip(hi, 0.0, 1.0) - np.clip(lo, 0.0, 1.0)).sum(axis=0) / q.shape[1]
+    return c, u, hi, lo
+
+
+def _strip_jacobian(q, p):
+    """:func:`strip_coverage` at parameters p = (θ, d, log h, log w) (B, 4) and its derivatives: (c (B, T),
+    ∂c/∂p (B, T, 4)). With u = ½ + (n·q − d)/w, r = h/w and I± the indicators of 0 < u ± r < 1 (where the
+    ramps are not clipped): ∂c/∂θ = ⟨(I₊ − I₋) n′·q⟩/w, ∂c/∂d = −⟨I₊ − I₋⟩/w, ∂c/∂log h = r ⟨I₊ + I₋⟩,
+    ∂c/∂log w = −⟨(I₊ − I₋)(u − ½)⟩ − r ⟨I₊ + I₋⟩ (⟨·⟩ the mean over sub-points, n′ = (−sin θ, cos θ))."""
+    c, u, hi, lo = _strip_parts(q, p)
+    S = q.shape[1]
+    theta, w, r = (np.asarray(x, q.dtype) for x in (p[:, 0], np.exp(p[:, 3]), np.exp(p[:, 2] - p[:, 3])))
+    ip = ((hi > 0) & (hi < 1)).astype(q.dtype)
+    im = ((lo > 0) & (lo < 1)).astype(q.dtype)
+    m_both = (ip.sum(axis=0) + im.sum(axis=0)) * (r / S)[:, None]
+    diff = ip - im
+    qn = q[:, :, 1].T[:, None, :] * np.cos(theta)[None, :, None] - q[:, :, 0].T[:, None, :] * np.sin(theta)[None, :, None]
+    m_diff = diff.sum(axis=0) / S
+    J = np.stack([(diff * qn).sum(axis=0) / (S * w[:, None]), -m_diff / w[:, None], m_both,
+                  -(diff * u).sum(axis=0) / S + 0.5 * m_diff - m_both], axis=-1)
+    return c, J
 
 
 def _footprint_grid(geometry, rows, size, n):
@@ -601,13 +635,16 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen, *, strip=False):
         dd = float(D @ D)
         a_cl[i] = (box_x - C1) @ D / max(dd, 1e-300)
 
+    if strip:                                        # single precision: the strip's many fits are memory-bound
+        Fm, q_sub = Fm.astype(np.float32), q_sub.astype(np.float32)
+
     def coverage(p):
         if strip:
-            return strip_coverage(q_sub, p[:, 0], p[:, 1], np.exp(p[:, 2]), np.exp(p[:, 3]))
+            return _strip_parts(q_sub, p)[0]
         return edge_coverage(q_sub, p[:, 0], p[:, 1], np.exp(p[:, 2]))
 
     def loss(p):
-        pred = np.matmul(Fm, coverage(p)[:, :, None])[:, :, 0]
+        pred = np.matmul(Fm, coverage(p)[:, :, None])[:, :, 0].astype(float)
         return np.sum(h * (a - pred) ** 2, axis=1), pred
 
     am = np.clip(a_cl, 0, 1)
@@ -620,8 +657,7 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen, *, strip=False):
         cxx, cyy, cxy = (am * dx * dx).sum(1) / wsum, (am * dy * dy).sum(1) / wsum, (am * dx * dy).sum(1) / wsum
         theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy) + 0.5 * math.pi         # the minor axis
         dc0 = mx * np.cos(theta) + my * np.sin(theta)
-        grid = [(dt, dc0 + dd, hh) for dt in (-0.2, 0.0, 0.2) for dd in (-0.5, 0.0, 0.5)
-                for hh in (0.5, 1.0, 1.5, 2.0)]
+        grid = [(0.0, dc0, hh) for hh in (0.5, 1.0, 1.5, 2.0)]
         p0 = lambda t, g: np.stack([t + g[0], g[1], np.full(nb, math.log(g[2])), np.full(nb, math.log(0.5))], 1)
         lo = np.array([-np.inf, -3.0, math.log(MIN_STRIP_HALF_WIDTH), math.log(MIN_WIDTH)])
         hi = np.array([np.inf, 3.0, math.log(NEIGHBOURHOOD_TEXELS), math.log(MAX_WIDTH)])
@@ -647,12 +683,16 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen, *, strip=False):
     cur, pred0 = loss(p)
     eps = 1e-3
     for _ in range(LM_ITERATIONS):
-        J = np.zeros((nb, P, npar))
-        for k in range(npar):
-            q = p.copy()
-            q[:, k] += eps
-            _, pk = loss(q)
-            J[:, :, k] = (pk - pred0) / eps
+        if strip:                                    # the strip's Jacobian in closed form (_strip_jacobian)
+            _, Jc = _strip_jacobian(q_sub, p)
+            J = np.matmul(Fm, Jc).astype(float)
+        else:                                        # the edge's by forward differences
+            J = np.zeros((nb, P, npar))
+            for k in range(npar):
+                q = p.copy()
+                q[:, k] += eps
+                _, pk = loss(q)
+                J[:, :, k] = (pk - pred0) / eps
         r = a - pred0
         JtJ = np.einsum("bpi,bp,bpj->bij", J, h, J)
         Jtr = np.einsum("bpi,bp,bp->bi", J, h, r)
