@@ -300,9 +300,10 @@ def test_thin_lines_keep_their_colour(tmp_path, monkeypatch):
     every texel of such a line is a boundary texel, so its colour has no interior texel and the two-colour edge
     has no second colour; without the strip model the written (2× finer) texture holds the classical texels
     sampled bilinearly, blurred towards the background. With it the lines' texels must keep their colour.
-    Measured (2026-12-17, seed 3): line texels' ΔE00 median 2.91 with strips, 10.26 without; background 95th
-    percentile BG_ON / BG_OFF. Bounds: line median ≤ 5.0 (the fix; the failure is twice that), and the fix at
-    least halves it; the background's 95th percentile not worse than without strips + 0.3."""
+    Measured (2026-12-17, seed 3; ΔE00 against the truth as rendered, painted.raster_truth_function): line texels'
+    median 2.93 with strips, 10.26 without; the background's 95th percentile (its texels beside the lines) 2.33 /
+    11.21. Bounds: line median ≤ 5.0 and background p95 ≤ 4.0 (about 1.7× the measured values, under half the
+    failure's), and the fix at least halves the line median."""
     from reflectfit import painted
     from reflectfit.forward import simulate
     from reflectfit.pipeline import texture_edges
@@ -329,12 +330,9 @@ def test_thin_lines_keep_their_colour(tmp_path, monkeypatch):
     edges, line, background = results[True]
     _, line_off, background_off = results[False]
     assert edges.strip_texels > 0 and results[False][0].strip_texels == 0
-    print("line median", np.median(line), np.median(line_off), "background p95", np.percentile(background, 95),
-          np.percentile(background_off, 95))
     assert np.median(line) <= 5.0, (np.median(line), np.median(line_off))
     assert np.median(line) <= 0.5 * np.median(line_off), (np.median(line), np.median(line_off))
-    assert np.percentile(background, 95) <= np.percentile(background_off, 95) + 0.3, \
-        (np.percentile(background, 95), np.percentile(background_off, 95))
+    assert np.percentile(background, 95) <= 4.0, (np.percentile(background, 95), np.percentile(background_off, 95))
 
 
 

@@ -42,11 +42,21 @@ Steps
    mixing gradient, d by a grid, then Levenberg–Marquardt on (θ, d, log w) with w in [:data:`MIN_WIDTH`,
    :data:`MAX_WIDTH`]. Only the component of the residual along C₂ − C₁ depends on the parameters, so the fit works
    on the pixels' mixing fractions a_p = ⟨x_p − C₁, C₂ − C₁⟩_σ / ‖C₂ − C₁‖²_σ.
+3b. **thin features** (:data:`THIN_FEATURES`) — a line a few texels wide has no interior texel (all of its texels
+   are boundary texels), so its colour is not found by step 2. Each boundary texel is therefore also fitted by a
+   strip of a third colour across C₁, c_t = mean over texel t of φ(n·(q − q_b) − d + h) − φ(n·(q − q_b) − d − h)
+   (:func:`strip_coverage`: the edge at d − h less the edge at d + h, half-width h ≥ :data:`MIN_STRIP_HALF_WIDTH`),
+   (C₃, S₃) the medians of the window's texels (boundary ones included) of the colour cluster of its texel farthest
+   from C₁ (more than 3 noise standard deviations); not where that cluster is the edge's C₂. Fitted as the edge
+   (θ from the classical fraction's second moments, a grid over h, Levenberg–Marquardt on (θ, d, log h, log w) with
+   the Jacobian in closed form); of edge and strip the one with the lower χ² + 2 × its number of parameters
+   (Akaike) goes to step 4.
 4. **evidence, per boundary texel** — the edge replaces b's classical value only when its residual over the same
    pixels is lower than that of the classical texels (χ²_edge < :data:`ACCEPT_RATIO` · χ²_classical, both through
    the same footprint weights) and w < :data:`MAX_WIDTH`: a smooth blend is explained better by the classical
    texels (which follow it) than by a ramp of at most :data:`MAX_WIDTH` texels, so it stays as it was.
-5. **texture** — accepted boundary texels get S₁ + c_t (S₂ − S₁) on their own fine texels (from their own fit);
+5. **texture** — accepted boundary texels get S₁ + c_t (S₂ − S₁) (or S₁ + c_t (S₃ − S₁) for a strip) on their own
+   fine texels (from their own fit);
    every other fine texel is the classical texture sampled bilinearly at its centre (for EDGE_FACTOR = 1: the
    classical texel itself). ``seen`` is the classical texel's.
 5b. **a texture of the classical size** (``keep_size``: ``--texture-size`` given, or the finer raster would pass
@@ -57,7 +67,7 @@ Steps
    other texel its classical value (benchmarks/RESULTS_textures.md, "Sharp edges at a fixed texture size").
 
 Limits: two colours per boundary texel (near a junction of three or more regions the straight two-colour edge fits
-worse than the classical texels and is not used); the boundary is straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
+worse than the classical texels and is not used; a strip is two colours too, its own and its background's); the boundary is straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
 the u seam is not wrapped in the neighbourhoods (texels next to it keep their classical values).
 """
 

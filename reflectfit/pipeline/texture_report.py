@@ -218,7 +218,9 @@ def _report_md(result, quality, de_stats, files):
     if e is not None:
         lines += ["## Sharp boundaries", "",
                   f"{e['accepted_texels']} of {e['boundary_texels']} boundary texels of the classical texture hold a "
-                  f"reconstructed sharp edge (fitted: {e['fitted_texels']}; median ramp width "
+                  f"reconstructed sharp edge (fitted: {e['fitted_texels']}; "
+                  + (f"{e['strip_texels']} of them a thin strip of a third colour; " if e.get("strip_texels") else "")
+                  + "median ramp width "
                   + ("—" if e["width_median_texels"] is None else f"{e['width_median_texels']:.2f}")
                   + " classical texels); "
                   + (f"texture {e['factor']}× finer along u and v where any edge is accepted"
