@@ -67,7 +67,8 @@ Steps
    other texel its classical value (benchmarks/RESULTS_textures.md, "Sharp edges at a fixed texture size").
 
 Limits: two colours per boundary texel (near a junction of three or more regions the straight two-colour edge fits
-worse than the classical texels and is not used; a strip is two colours too, its own and its background's); the boundary is straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
+worse than the classical texels and is not used; a strip is two colours too, its own and its
+background's); the boundary is straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
 the u seam is not wrapped in the neighbourhoods (texels next to it keep their classical values).
 """
 
@@ -226,7 +227,8 @@ def _strip_jacobian(q, p):
     im = ((lo > 0) & (lo < 1)).astype(q.dtype)
     m_both = (ip.sum(axis=0) + im.sum(axis=0)) * (r / S)[:, None]
     diff = ip - im
-    qn = q[:, :, 1].T[:, None, :] * np.cos(theta)[None, :, None] - q[:, :, 0].T[:, None, :] * np.sin(theta)[None, :, None]
+    qx, qy = q[:, :, 0].T[:, None, :], q[:, :, 1].T[:, None, :]
+    qn = qy * np.cos(theta)[None, :, None] - qx * np.sin(theta)[None, :, None]
     m_diff = diff.sum(axis=0) / S
     J = np.stack([(diff * qn).sum(axis=0) / (S * w[:, None]), -m_diff / w[:, None], m_both,
                   -(diff * u).sum(axis=0) / S + 0.5 * m_diff - m_both], axis=-1)
@@ -344,8 +346,8 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
     interior = valid & ~boundary
     lab_all = np.where(valid, lab, -1)
     lab = np.where(interior, lab, -1)
-    # each texel's distance from every colour in noise units is not needed; for a thin feature the texel of a
-    # window farthest from its main colour (RMS over bands in units of the texel noise) names the feature's colour
+    # texel noise standard deviations: for a thin feature the window's texel farthest from its main colour (RMS over
+    # bands in these units) names the feature's colour
     sd = np.sqrt(np.where(valid[..., None], np.maximum(tv, 1e-300), np.inf))
 
     # pixels: body values, variances, footprints in fine texel coordinates -------------------------------------
@@ -489,7 +491,8 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
     else:
         texture = tex0                                 # nothing sharp: the texture as it was, at its own size
     return EdgeResult(base_texture=tex0, texture=texture, boundary_texels=int(boundary.sum()), fitted_texels=int(fitted),
-                      accepted_texels=int(accepted.sum()), strip_texels=int(strips), chi2={"classical": chi_cl_sum, "edge": chi_e_sum},
+                      accepted_texels=int(accepted.sum()), strip_texels=int(strips),
+                      chi2={"classical": chi_cl_sum, "edge": chi_e_sum},
                       width_median=float(np.median(widths)) if widths else math.nan, accepted=accepted, factor=f,
                       written_factor=written, written_as=keep_size or "fine", seconds=time.perf_counter() - t_start)
 
@@ -667,21 +670,20 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen, *, strip=False):
         cxx, cyy, cxy = (am * dx * dx).sum(1) / wsum, (am * dy * dy).sum(1) / wsum, (am * dx * dy).sum(1) / wsum
         theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy) + 0.5 * math.pi         # the minor axis
         dc0 = mx * np.cos(theta) + my * np.sin(theta)
-        grid = [(0.0, dc0, hh) for hh in (0.5, 1.0, 1.5, 2.0)]
-        p0 = lambda t, g: np.stack([t + g[0], g[1], np.full(nb, math.log(g[2])), np.full(nb, math.log(0.5))], 1)
+        starts = [np.stack([theta, dc0, np.full(nb, math.log(hh)), np.full(nb, math.log(0.5))], 1)
+                  for hh in (0.5, 1.0, 1.5, 2.0)]
         lo = np.array([-np.inf, -3.0, math.log(MIN_STRIP_HALF_WIDTH), math.log(MIN_WIDTH)])
         hi = np.array([np.inf, 3.0, math.log(NEIGHBOURHOOD_TEXELS), math.log(MAX_WIDTH)])
     else:
         # initial direction: from the classical fraction's first moment over the box, towards C₂
         dm = am - am.mean(axis=1, keepdims=True)
         theta = np.arctan2(dm @ q_cen[:, 1], dm @ q_cen[:, 0])
-        grid = [(dt, np.full(nb, d0)) for dt in (-0.35, 0.0, 0.35) for d0 in np.linspace(-2.0, 2.0, 9)]
-        p0 = lambda t, g: np.stack([t + g[0], g[1], np.full(nb, math.log(0.5))], 1)
+        starts = [np.stack([theta + dt, np.full(nb, d0), np.full(nb, math.log(0.5))], 1)
+                  for dt in (-0.35, 0.0, 0.35) for d0 in np.linspace(-2.0, 2.0, 9)]
         lo = np.array([-np.inf, -3.0, math.log(MIN_WIDTH)])
         hi = np.array([np.inf, 3.0, math.log(MAX_WIDTH)])
     best_l, p = np.full(nb, np.inf), None
-    for g in grid:
-        q = p0(theta, g)
+    for q in starts:
         l, _ = loss(q)
         if p is None:
             p = q.copy()
