@@ -76,6 +76,7 @@ CASES = [
     ("lines-thin", "lines", ["white 9.5 (.05 D)", "purplish blue"], 0.0, "fresh"),
     ("gradient-v", "gradient", ["blue sky", "orange"], 0.0, "fresh"),   # shaped step 6 since: no longer fresh
     ("three-saturated", "three", ["VS15", "VS8", "TCS12"], 0.0, "fresh"),
+    # cylinder-checker: the fill of unseen texels (texture_fill) was measured on it twice: no longer fresh
     ("cylinder-checker", "checker", ["red", "cyan", "neutral 5 (.70 D)"], 0.0, "fresh", "painted_cylinder.xml"),
 ]
 
@@ -273,7 +274,8 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
                "dE_raster": (float(np.median(de_r)), float(np.percentile(de_r, 95))),
                "new_view_pct": 100 * out["new view+light"],
                "new_view_seen_pct": 100 * out["seen only"], "new_illuminant_pct": 100 * out["new illuminant A"],
-               "size": e.diagnostics["texture_size"], "seconds": secs, "decision": decision}
+               "size": e.diagnostics["texture_size"], "seconds": secs, "decision": decision,
+               "fill": (e.diagnostics or {}).get("unseen_fill")}
         if getattr(e, "materials", None) is not None:
             row["residual"] = e.materials.residual_delta_e00
         if getattr(e, "refinement", None) is not None:
@@ -281,6 +283,10 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
         row["peak_mib"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
         rows.append(row)
     return rows
+
+
+def _texels(x):
+    return "∞" if x is None else f"{x:g}"
 
 
 def main(argv=None):
@@ -333,6 +339,7 @@ def main(argv=None):
           "estimate s |" + extra)
     print("|---" * (12 + args.command_path + bool(kinds) + args.materials + args.raster_truth + 3 * args.refine)
           + "|")
+    fills = []
     with tempfile.TemporaryDirectory() as d:
         for name, pattern, colours, softness, which, *scene in cases:
             for r in run_case(name, pattern, colours, softness, Path(d), materials=args.materials,
@@ -359,6 +366,16 @@ def main(argv=None):
                       f"{r['E_angle_deg']:.2f} | {r['texels']} | {r['dE_median']:.2f} | {r['dE_p95']:.2f} | "
                       f"{r['new_view_pct']:.2f} | {r['new_view_seen_pct']:.2f} | {r['new_illuminant_pct']:.2f} | "
                       f"{r['seconds']:.1f} |{res}", flush=True)
+                if r["fill"] is not None and r["variant"] in ("edges", "command"):
+                    fills.append((name, r["fill"]))
+    for name, f in fills:                            # the unseen texels' fill rule (texture_fill), per case
+        bins = ", ".join(f"{b['from_texels']:g}–{_texels(b['to_texels'])}: {_texels(b['length_texels'])}"
+                         for b in f["bins"])
+        err = f.get("expected_error")
+        print(f"\nfill of unseen texels, {name}: {f['rule']}; L per distance bin (texels) {bins}; "
+              + (f"band {f['band_texels']:g} texels, {f['held_out_texels']} held out; predicted ΔE*ab² on the "
+                 f"unseen texels {err['chosen']:.3g} (nearest {err['nearest']:.3g}, mean {err['mean']:.3g})"
+                 if err else f.get("note", "")))
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak RSS of this process: {peak:.0f} MiB")
 
