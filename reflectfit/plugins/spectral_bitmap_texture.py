@@ -201,14 +201,11 @@ class _SpectralBitmapMethods:
 
     # -- helpers ------------------------------------------------------------------------------------------
     def _update_stats(self):
-        """The mean and maximum of the values, as Dr.Jit arrays of one value: reduced where the data are, not
-        read back here (a texture refinement updates the data at every step; :meth:`mean` and :meth:`max` read
-        them back when asked for)."""
+        """The mean of the values as a Dr.Jit array of one value: reduced where the data are, not read back here
+        (a texture refinement updates the data at every step; :meth:`mean` reads it back when asked for, and
+        :meth:`max` is reduced only when asked for)."""
         data = dr.detach(self.m_data.array)
-        if dr.width(data):
-            self.m_mean_array, self.m_max_array = dr.mean(data), dr.max(data)
-        else:
-            self.m_mean_array, self.m_max_array = mi.Float(0.0), mi.Float(0.0)
+        self.m_mean_array = dr.mean(data) if dr.width(data) else mi.Float(0.0)
         self.m_mean = self.m_max = None
 
     def _wrap(self, i, n):
@@ -288,7 +285,8 @@ class _SpectralBitmapMethods:
 
     def max(self):
         if self.m_max is None:
-            self.m_max = float(self.m_max_array[0])
+            data = dr.detach(self.m_data.array)
+            self.m_max = float(dr.max(data)[0]) if dr.width(data) else 0.0
         return self.m_max
 
     def is_spatially_varying(self):
