@@ -31,9 +31,10 @@ spectra. c = 0 is the classical texture. Only texels on or next to a colour boun
 given a region's inner texels the region's colour, more precise than their own pixels — and unseen texels are
 filled again afterwards from the nearest seen texel (the rule of :mod:`.texture`). The optimiser works in
 whitened coordinates z, c_t = L_t z_t (:class:`_Coefficients`), in which one unit changes the texel's band
-values by one standard deviation of their classical noise. Memory: J·T coordinates, J² arrays of T for L and the
-texture tensor (T·C) — for a 512×512 texture with 41 wavelengths 6 + 36 + 41 floats per texel, about 90 MiB, plus
-the render's graph (peak RSS measured in benchmarks/RESULTS_textures.md).
+values by one standard deviation of their classical noise. Only the N optimised texels have coordinates (J·N),
+L (J² arrays of N) and values computed at each step (N·C, written into a copy of the fixed texture); the texture
+tensor itself is T·C floats — for a 512×512 texture with 41 wavelengths 41 floats per texel (41 MiB) and its
+gradient, plus the render's graph (peak RSS measured in benchmarks/RESULTS_textures.md).
 
 Loss
 ----
