@@ -258,24 +258,32 @@ def test_new_texture_values_reuse_the_render_kernel(tmp_path, rng):
 
 
 def test_texture_file_reused_while_unchanged_and_mean_on_the_device(tmp_path, rng):
-    """A second scene of the same unchanged file reuses its decoded values (``estimate``'s output renders load
-    the fitted texture four times); a file rewritten at the same path is read again. The texture's mean, used by
-    the BSDF's lobe choice, is a one-value Dr.Jit array equal to the values' mean (float32 rounding), and after
-    an update through ``mi.traverse`` it is the new values' mean without a read-back."""
+    """The plugin keeps the last texture file it read or that was written (one entry): a second scene of the same
+    unchanged file reuses its values (``estimate``'s output renders load the fitted texture four times), and the
+    values kept at writing are exactly what decoding the file gives (float32, lossless); a file changed on disk by
+    anything else is read again. The texture's mean, used by the BSDF's lobe choice, is a one-value Dr.Jit array
+    equal to the values' mean (float32 rounding), and after an update through ``mi.traverse`` it is the new values'
+    mean without a read-back."""
+    import os
+
     from reflectfit.plugins import spectral_bitmap_texture as SB
 
     grey = _asymmetric_grey(rng, 6, 9)
     _, refl_file = _grey_pair(tmp_path, grey)
-    tex = mi.load_dict({"type": "spectral_bitmap", "filename": refl_file})
     first = SB._LAST_READ[0]
-    assert first is not None and first[0][0] == refl_file
+    assert first is not None and first[0][0] == os.path.realpath(refl_file)
+    wl, values, _ = read_reflectance_texture(refl_file)
+    assert np.array_equal(first[1], wl) and np.array_equal(first[2], values)          # what a read gives
+    tex = mi.load_dict({"type": "spectral_bitmap", "filename": refl_file})
     tex2 = mi.load_dict({"type": "spectral_bitmap", "filename": refl_file})
-    assert SB._LAST_READ[0] is first                                   # not decoded again
+    assert SB._LAST_READ[0] is first                                                   # not decoded again
     assert tex.mean() == pytest.approx(float(np.mean(grey)), rel=1e-5)
     assert tex2.mean() == tex.mean()
-    write_reflectance_texture(refl_file, WL, np.repeat(0.5 * grey[..., None], WL.size, axis=-1))
+    # changed on disk by another writer (not through write_reflectance_texture): read again
+    image = np.concatenate([np.repeat(0.5 * grey[..., None], WL.size, axis=-1), np.zeros_like(grey)[..., None]], -1)
+    write_exr(refl_file, image, [SB.channel_name(w) for w in WL] + [SB.SEEN_CHANNEL])
     tex3 = mi.load_dict({"type": "spectral_bitmap", "filename": refl_file})
-    assert SB._LAST_READ[0] is not first                               # rewritten: read again
+    assert SB._LAST_READ[0] is not first
     assert tex3.mean() == pytest.approx(0.5 * float(np.mean(grey)), rel=1e-5)
     assert isinstance(tex.mean_array(), mi.Float) and dr.width(tex.mean_array()) == 1
     params = mi.traverse(tex)

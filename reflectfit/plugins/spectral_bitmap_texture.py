@@ -126,7 +126,14 @@ def write_reflectance_texture(path, wavelengths_nm, values, seen=None):
     if s.shape != v.shape[:2]:
         raise ValueError(f"seen must have shape {v.shape[:2]}, got {s.shape}")
     image = np.concatenate([v, s[..., None]], axis=-1)
-    write_exr(path, image, [channel_name(w) for w in wl] + [SEEN_CHANNEL])
+    names = [channel_name(w) for w in wl]
+    write_exr(path, image, names + [SEEN_CHANNEL])
+    # the file holds these float32 values losslessly: a scene that loads it next (the refinement's, the outputs')
+    # takes them without decoding it — the wavelengths as a read parses them from the channel names, and only
+    # values that a read would accept
+    read_wl = np.array([float(_CHANNEL.match(n).group(1)) for n in names])
+    if np.all(np.diff(read_wl) > 0) and np.all(np.isfinite(v)) and not np.any(v < 0):
+        _remember(path, *_uniform_grid(read_wl, v))
 
 
 def _uniform_grid(wavelengths, values):
@@ -155,19 +162,27 @@ def _read_for_plugin(path):
     read is kept (one entry, read-only arrays) and reused while it is unchanged on disk (same inode, size and
     modification time): ``estimate`` loads the scene of the same fitted texture several times for its output
     renders, and decoding a large multi-channel EXR costs about a second each time."""
+    last = _LAST_READ[0]
+    if last is not None and last[0] == _file_key(path):
+        return last[1], last[2]
+    wavelengths, values, _ = read_reflectance_texture(path)
+    return _remember(path, *_uniform_grid(wavelengths, values))
+
+
+def _file_key(path):
     import os
 
     st = os.stat(path)
-    key = (str(path), st.st_ino, st.st_size, st.st_mtime_ns)
-    last = _LAST_READ[0]
-    if last is not None and last[0] == key:
-        return last[1], last[2]
-    wavelengths, values, _ = read_reflectance_texture(path)
-    wavelengths, values = _uniform_grid(wavelengths, values)
-    values = np.ascontiguousarray(values, np.float32)
+    return (os.path.realpath(path), st.st_ino, st.st_size, st.st_mtime_ns)
+
+
+def _remember(path, wavelengths, values):
+    """Keep (wavelengths, values) as the plugin's last read of ``path`` (read-only copies); returns them."""
+    wavelengths = np.array(wavelengths, float)
+    values = np.array(values, np.float32, order="C")
     wavelengths.setflags(write=False)
     values.setflags(write=False)
-    _LAST_READ[0] = (key, wavelengths, values)
+    _LAST_READ[0] = (_file_key(path), wavelengths, values)
     return wavelengths, values
 
 
