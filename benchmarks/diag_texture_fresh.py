@@ -9,6 +9,15 @@ texture multiplied by Ê(λ)/E(λ) (estimated over true illuminant, each normali
 S·E is what the capture's body reflection measures, so an error of Ê shows in Ŝ as its inverse; what is left after
 that correction is the texture's own error. Also the per-region median body values' error against the truth in
 the same units. Diagnosis only (RESULTS_textures.md, "Fresh cases").
+
+    python benchmarks/diag_texture_fresh.py CASE FIT_DIR --where [R ...]
+
+``--where`` splits the same per-texel ΔE00 by what lies around each texel in the truth: the number of distinct true
+regions within R classical texels (Chebyshev; default R = 3, the edge fit's neighbourhood, and 6): 1 = interior,
+2 = along a two-colour boundary, ≥ 3 = near a junction. Per class: texels, median / p95, and the share of the
+texels above the overall 95th percentile that lie in it (where the p95 comes from). The classical texel size is
+the texture's divided by the edge reconstruction's written factor (params.json diagnostics). Diagnosis only
+(RESULTS_textures.md, "Junctions of three colours").
 """
 
 import sys
@@ -24,6 +33,9 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     name, fit = argv[0], Path(argv[1])
+    if "--where" in argv[2:]:
+        radii = [int(a) for a in argv[argv.index("--where") + 1:]] or [3, 6]
+        return where(name, fit, radii)
     import bench_textures as bt
     from reflectfit import painted
     from reflectfit.params import read_params
@@ -61,6 +73,41 @@ def main(argv=None):
               f"{np.median(dec[s]):.2f} / {np.percentile(dec[s], 95):.2f} |")
     print(f"| all | {mask.sum()} | {np.median(de):.2f} / {np.percentile(de, 95):.2f} | "
           f"{np.median(dec):.2f} / {np.percentile(dec, 95):.2f} |")
+
+
+def where(name, fit, radii):
+    """The per-texel ΔE00 split by the number of true regions within R classical texels (module docstring)."""
+    import bench_textures as bt
+    from scipy.ndimage import maximum_filter
+
+    from reflectfit import painted
+    from reflectfit.params import read_params
+
+    case = next(c for c in bt.CASES if c[0] == name)
+    _, pattern, colours, softness = case[:4]
+    p = read_params(fit / "params.json")
+    t = p.reflectance
+    edges = (p.extra.get("diagnostics") or {}).get("edge_reconstruction") or {}
+    f = int(edges.get("written_factor") or 1) if edges.get("accepted_texels") else 1
+    purity, label = painted.region_purity(pattern, (t.width, t.height), softness=softness)
+    mask = (t.seen >= 0.99) & (purity >= 0.999)
+    de, _ = painted.texel_delta_e00(t, painted.truth_function(pattern, colours, softness=softness), mask)
+    p95 = float(np.percentile(de, 95))
+    print(f"{name}: texture {t.width}×{t.height} (factor {f}), texels {mask.sum()}, ΔE00 median "
+          f"{np.median(de):.2f}, p95 {p95:.2f}; {np.sum(de > p95)} texels above the p95")
+    print("| R (classical texels) | true regions within R | texels | ΔE00 median / p95 | share of the texels above the "
+          "overall p95 |")
+    print("|---|---|---|---|---|")
+    for R in radii:
+        size = 2 * R * f + 1
+        count = sum(maximum_filter((label == r).astype(np.uint8), size=size, mode="wrap")
+                    for r in range(len(colours)))[mask]
+        for k, text in ((1, "1 (interior)"), (2, "2 (two-colour boundary)"), (3, "≥ 3 (junction)")):
+            s = count == k if k < 3 else count >= 3
+            if not s.any():
+                continue
+            print(f"| {R} | {text} | {s.sum()} | {np.median(de[s]):.2f} / {np.percentile(de[s], 95):.2f} | "
+                  f"{np.sum(de[s] > p95) / max(np.sum(de > p95), 1) * 100:.0f} % |")
 
 
 if __name__ == "__main__":

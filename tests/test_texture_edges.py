@@ -280,3 +280,134 @@ def test_sharp_edges_option_checks():
     with pytest.raises(InputError, match="--sharp-edges applies to a textured estimate"):
         check_options("uniform", sharp_edges=True)
     assert check_options("auto", sharp_edges=False) == [] and check_options("textured", materials=2) == ["--materials"]
+
+
+def _synthetic_boundary_texel(quadrant_colours, junction, angles, *, f=2, noise=0.003, seed=0):
+    """A boundary texel b = (10, 10) of a 21 × 21 classical grid (texel centres at integers) whose true texture is
+    two crossing sharp lines through ``junction`` (x, y) with normal angles ``angles`` (θ₁, θ₂), quadrant 2a + b
+    (a, b: the sides of lines 1 and 2) painted ``quadrant_colours[2a + b]`` (band values = reflectance, 3 bands).
+    Pixels: 1.2-texel squares on a 0.8-texel grid, their values the exact (16 × 16-point) mean of the sharp truth
+    over the footprint plus Gaussian noise σ = ``noise``; the classical texels: the truth averaged over 2 × 2
+    texels around each (the two-footprint blur of the classical pooling). Returns what :func:`reconstruct_edges`
+    hands its fits for b, and the truth on b's own fine texels."""
+    from reflectfit.pipeline import texture_edges as te
+
+    rng = np.random.default_rng(seed)
+    cols = np.asarray(quadrant_colours, float)
+
+    def truth(X, Y):
+        a = (X - junction[0]) * np.cos(angles[0]) + (Y - junction[1]) * np.sin(angles[0]) > 0
+        b = (X - junction[0]) * np.cos(angles[1]) + (Y - junction[1]) * np.sin(angles[1]) > 0
+        return cols[2 * a.astype(int) + b.astype(int)]
+
+    def box_mean(cx, cy, half, n=16):
+        o = ((np.arange(n) + 0.5) / n - 0.5) * 2 * half
+        ox, oy = [a.ravel() for a in np.meshgrid(o, o)]
+        return truth(cx[:, None] + ox[None, :], cy[:, None] + oy[None, :]).mean(axis=1)
+
+    H = W = 21
+    by = bx = 10
+    gy, gx = np.mgrid[0:H, 0:W]
+    tx = box_mean(gx.ravel().astype(float), gy.ravel().astype(float), 1.0).reshape(H, W, -1)
+    valid = np.ones((H, W), bool)
+    c = np.arange(bx - 3.4, bx + 3.41, 0.8)
+    px, py = [a.ravel() for a in np.meshgrid(c, c)]
+    x_pix = box_mean(px, py, 0.6) + rng.normal(0.0, noise, (px.size, cols.shape[1]))
+    v_pix = np.full_like(x_pix, noise ** 2)
+    n = te.FOOTPRINT_POINTS
+    o = ((np.arange(n) + 0.5) / n - 0.5) * 1.2
+    ox, oy = [a.ravel() for a in np.meshgrid(o, o)]
+    Xf = (px[:, None] + ox[None, :] + 0.5) * f - 0.5
+    Yf = (py[:, None] + oy[None, :] + 0.5) * f - 0.5
+    R, margin = te.NEIGHBOURHOOD_TEXELS, 1
+    side = f * (2 * (R + margin) + 1)
+    origin = np.array([f * (bx - R - margin), f * (by - R - margin)], float)
+    pix = np.arange(px.size)
+    Fb = te._local_operator(Xf, Yf, origin, side)
+    box_x = te._upsample(tx, f).astype(np.float64)[int(origin[1]):int(origin[1]) + side,
+                                                   int(origin[0]):int(origin[0]) + side].reshape(-1, cols.shape[1])
+    # sub-points of the box's fine texels, as reconstruct_edges makes them
+    sp = max(2, te._SUBPOINTS // f)
+    o = (np.arange(sp) + 0.5) / sp - 0.5
+    fi = np.arange(side)
+    fx, fy = np.meshgrid(fi, fi)
+    sx, sy = np.meshgrid(o, o)
+    qx = (fx.ravel()[:, None] + sx.ravel()[None, :] + 0.5) / f - 0.5 - (R + margin)
+    qy = (fy.ravel()[:, None] + sy.ravel()[None, :] + 0.5) / f - 0.5 - (R + margin)
+    q_sub = np.stack([qx, qy], axis=-1)
+    q_cen = q_sub.mean(axis=1)
+    own = (np.abs(q_cen[:, 0]) < 0.5) & (np.abs(q_cen[:, 1]) < 0.5)
+    own_true = box_mean(q_cen[own, 0] + bx, q_cen[own, 1] + by, 0.5 / f)
+    classical_own = box_x[own]
+    return dict(tx=tx, valid=valid, x_pix=x_pix, v_pix=v_pix, pix=pix, Fb=Fb, box_x=box_x, q_sub=q_sub,
+                q_cen=q_cen, own=own, own_true=own_true, classical_own=classical_own, b=(by, bx))
+
+
+def _reconstruct_texel(s, colours):
+    """The two-colour edge and (≥ 3 colours) the junction fitted to a synthetic texel, and the choice between
+    them and the classical texels (the steps of reconstruct_edges, on one texel whose region colours are known:
+    the first two of ``colours`` are the edge's)."""
+    from reflectfit.pipeline import texture_edges as te
+
+    C = np.asarray(colours, float)
+    by, bx = s["b"]
+    job = (by, bx, s["pix"], s["Fb"], C[0], C[1], C[0], C[1], s["box_x"])
+    edge = te._fit_chunk([job], s["x_pix"], s["v_pix"], s["q_sub"], s["q_cen"])[0]
+    junction = None
+    if len(C) >= 3:
+        jjob = (0, C, C, te._nearest_colour_votes(s["tx"], s["valid"], C, by, bx))
+        junction = (C,) + te._fit_junction_chunk([job], [jjob], s["x_pix"], s["v_pix"], s["q_sub"])[0]
+    return te._decide(C[0], C[1], edge, junction, s["q_sub"][s["own"]]), edge, junction
+
+
+def test_three_colour_junction_beats_the_classical_texels():
+    """A checkerboard corner of three colours (A | B over B | C: two crossing lines, 0.3 and −0.2 texels off b's
+    centre, 5° from the texel axes): the junction is chosen, and on b's own fine texels its mean |S − S_true| is at
+    most 0.35 of the classical texels' (measured 0.075–0.093 over seeds 0–2); the two-colour edge alone cannot
+    fit it (its χ² is above the junction's by more than the BIC penalty, and above the classical texels')."""
+    A, B, Cc = [0.7, 0.2, 0.3], [0.2, 0.6, 0.2], [0.3, 0.3, 0.8]
+    for seed in range(3):
+        s = _synthetic_boundary_texel([A, B, B, Cc], (10.3, 9.8), (np.radians(5), np.radians(95)), seed=seed)
+        chosen, edge, junction = _reconstruct_texel(s, [A, B, Cc])
+        assert chosen is not None and chosen[0] == "junction", (seed, edge, junction[6])
+        err = np.mean(np.abs(chosen[1] - s["own_true"]))
+        err_cl = np.mean(np.abs(s["classical_own"] - s["own_true"]))
+        assert err <= 0.35 * err_cl, (seed, err, err_cl)
+
+
+def test_two_colour_edge_is_unchanged_by_the_junction_model():
+    """A straight two-colour boundary (A | B, 0.3 texels off b's centre) with a third colour C beyond the
+    fitted pixels, 4.5 texels away: the junction fit is made (three colours are offered) but its start finds
+    only two colours around b, so it is discarded, and b's values are exactly the edge's without the junction
+    model."""
+    A, B, Cc = [0.7, 0.2, 0.3], [0.2, 0.6, 0.2], [0.3, 0.3, 0.8]
+    for seed in range(3):
+        # line 2 at y = 14.5 (beyond the pixels, which reach y = 13.4 + 0.6): C below it on B's side
+        s = _synthetic_boundary_texel([A, A, B, Cc], (10.3, 14.5), (np.radians(3), np.radians(90)), seed=seed)
+        chosen, edge, junction = _reconstruct_texel(s, [A, B, Cc])
+        alone, _, _ = _reconstruct_texel(s, [A, B])
+        assert junction is not None
+        assert chosen is not None and chosen[0] == "edge", (seed, edge, junction[6])
+        assert np.array_equal(chosen[1], alone[1])
+
+
+def test_junction_needs_to_beat_the_edge_by_the_bic_penalty():
+    """_decide: a junction whose χ² is below the edge's by less than 2 ln N (two parameters more; N = 300 fitted
+    values: 11.4) keeps the edge; by more, the junction is used; a junction worse than the classical texels, or
+    with a ramp at the width bound, is not used."""
+    from reflectfit.pipeline import texture_edges as te
+
+    S = np.array([[0.7, 0.2], [0.2, 0.6], [0.3, 0.8]])
+    q_own = np.zeros((4, 4, 2))
+    edge = (0.0, 0.2, 0.5, 1000.0, 5000.0)
+    penalty = 2.0 * np.log(300.0)
+
+    def junction(chi, w=0.5):
+        return (S, 0.0, 0.2, np.pi / 2, 0.1, w, chi, np.array([0, 1, 1, 2]), 300.0)
+
+    assert te._decide(S[0], S[1], edge, junction(1000.0 - penalty + 0.5), q_own)[0] == "edge"
+    assert te._decide(S[0], S[1], edge, junction(1000.0 - penalty - 0.5), q_own)[0] == "junction"
+    worse_than_classical = (0.0, 0.2, 0.5, 9000.0, 5000.0)
+    assert te._decide(S[0], S[1], worse_than_classical, junction(6000.0), q_own) is None
+    assert te._decide(S[0], S[1], worse_than_classical, junction(4000.0), q_own)[0] == "junction"
+    assert te._decide(S[0], S[1], edge, junction(100.0, w=te.MAX_WIDTH), q_own)[0] == "edge"

@@ -69,7 +69,8 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["EdgeResult", "reconstruct_edges", "apply_edge_reconstruction", "edge_coverage", "default_factor", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS",
+__all__ = ["EdgeResult", "reconstruct_edges", "apply_edge_reconstruction", "edge_coverage", "junction_coverage",
+           "default_factor", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS", "JUNCTIONS", "JUNCTION_MAX_COLOURS",
            "COLOUR_RADIUS", "MIN_COLOUR_TEXELS", "MIN_WIDTH", "MAX_WIDTH", "ACCEPT_RATIO", "FOOTPRINT_POINTS",
            "BOUNDARY_DILATE", "SEEN_MIN"]
 
@@ -95,6 +96,12 @@ BOUNDARY_DILATE = 1
 SEEN_MIN = 0.5
 #: Levenberg–Marquardt iterations of the edge fit.
 LM_ITERATIONS = 10
+#: Whether boundary texels with three or more colours around them also get a junction fit (step 3b).
+JUNCTIONS = True
+#: Most colours of a junction (two crossing lines: four quadrants).
+JUNCTION_MAX_COLOURS = 4
+#: Half side (classical texels, Chebyshev) of the box of classical texels whose labels start a junction fit.
+JUNCTION_VOTE_RADIUS = 4
 #: Sub-points per side per classical texel at which a texel's coverage is averaged.
 _SUBPOINTS = 4
 #: Boundary texels fitted at once (memory: chunk × pixels × box texels floats).
@@ -121,7 +128,10 @@ class EdgeResult:
     width_median : float
         Median fitted ramp width of the accepted texels (classical texels).
     accepted : array of shape (H, W), bool
-        The accepted boundary texels (classical grid).
+        The accepted boundary texels (classical grid), with an edge or a junction.
+    junction_fitted, junction_accepted : int
+        Boundary texels with three or more colours around them given a junction fit, and those where the junction
+        was used (counted in ``accepted_texels`` too).
     seconds : float
     """
 
@@ -142,12 +152,15 @@ class EdgeResult:
     seconds: float = 0.0
     #: The texture the edges were reconstructed on (the classical or the refined one, at the classical size).
     base_texture: object = None
+    junction_fitted: int = 0
+    junction_accepted: int = 0
 
     def summary(self):
         """A dict for params.json's diagnostics and the report."""
         return {"factor": int(self.factor), "written_factor": int(self.written_factor), "written_as": self.written_as,
                 "boundary_texels": int(self.boundary_texels),
                 "fitted_texels": int(self.fitted_texels), "accepted_texels": int(self.accepted_texels),
+                "junction_fitted": int(self.junction_fitted), "junction_accepted": int(self.junction_accepted),
                 "chi2": {k: float(v) for k, v in self.chi2.items()},
                 "width_median_texels": None if not np.isfinite(self.width_median) else float(self.width_median),
                 "seconds": round(float(self.seconds), 2)}
@@ -168,6 +181,21 @@ def edge_coverage(q, theta, d, w):
     n0, n1 = np.cos(theta), np.sin(theta)
     s = (q[None, :, :, 0] * n0[:, None, None] + q[None, :, :, 1] * n1[:, None, None] - d[:, None, None])
     return np.clip(0.5 + s / w[:, None, None], 0.0, 1.0).mean(axis=2)
+
+
+def junction_coverage(q, theta1, d1, theta2, d2, w):
+    """Coverages of the four quadrants of two crossing ramps: q (T, S, 2) texel coordinates relative to the edge's
+    texel, θ₁, d₁, θ₂, d₂, w arrays (B,) → (B, T, 4) in 0..1, summing to 1; quadrant 2 a + b is the side a of line
+    1 (a = 1: φ₁ = 1) and b of line 2, with φ as in :func:`edge_coverage`: the products φ₁ φ₂, φ₁ (1 − φ₂), …
+    averaged over the sub-points."""
+    def ramp(theta, d):
+        s = (q[None, :, :, 0] * np.cos(theta)[:, None, None] + q[None, :, :, 1] * np.sin(theta)[:, None, None]
+             - d[:, None, None])
+        return np.clip(0.5 + s / w[:, None, None], 0.0, 1.0)
+
+    a, b = ramp(theta1, d1), ramp(theta2, d2)
+    return np.stack([((1 - a) * (1 - b)).mean(axis=2), ((1 - a) * b).mean(axis=2), (a * (1 - b)).mean(axis=2),
+                     (a * b).mean(axis=2)], axis=-1)
 
 
 def _footprint_grid(geometry, rows, size, n):
@@ -330,10 +358,10 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
     own = (np.abs(q_cen[:, 0]) < 0.5) & (np.abs(q_cen[:, 1]) < 0.5)                # b's own fine texels
 
     cand = np.argwhere(boundary) if tree is not None else np.zeros((0, 2), int)
-    fitted = 0
+    fitted = junction_fitted = junction_accepted = 0
     for start in range(0, len(cand), _CHUNK):
         chunk = cand[start:start + _CHUNK]
-        jobs = []
+        jobs, jjobs = [], []
         for by, bx in chunk:
             y0, y1 = max(by - COLOUR_RADIUS, 0), min(by + COLOUR_RADIUS + 1, H)
             x0, x1 = max(bx - COLOUR_RADIUS, 0), min(bx + COLOUR_RADIUS + 1, W)
@@ -343,6 +371,7 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
             if len(order) < 2 or counts[order[1]] < MIN_COLOUR_TEXELS:
                 continue
             l1, l2 = order[0], order[1]
+            labels = [int(l) for l in order[:JUNCTION_MAX_COLOURS] if counts[l] >= MIN_COLOUR_TEXELS]
             sel1, sel2 = win == l1, win == l2
             C1 = np.median(tx[y0:y1, x0:x1][sel1], axis=0)
             C2 = np.median(tx[y0:y1, x0:x1][sel2], axis=0)
@@ -358,19 +387,30 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
             Fb = _local_operator(X_pix[pix], Y_pix[pix], origin, side)
             box_x = tx_fine[int(origin[1]):int(origin[1]) + side, int(origin[0]):int(origin[0]) + side].reshape(-1, K)
             jobs.append((by, bx, pix, Fb, C1, C2, S1, S2, box_x))
+            if JUNCTIONS and len(labels) >= 3:
+                # step 3b: the colours of a junction, and the classical texels' nearest colour around b (to start)
+                Cs = np.stack([np.median(tx[y0:y1, x0:x1][win == l], axis=0) for l in labels])
+                Ss = np.stack([np.median(values0[y0:y1, x0:x1][win == l], axis=0) for l in labels])
+                jjobs.append((len(jobs) - 1, Cs, Ss, _nearest_colour_votes(tx, valid, Cs, by, bx)))
         if not jobs:
             continue
         fitted += len(jobs)
         res = _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen)
-        for (by, bx, pix, Fb, C1, C2, S1, S2, box_x), (theta, d, w, chi_e, chi_c) in zip(jobs, res):
-            if not (chi_e < ACCEPT_RATIO * chi_c and w < MAX_WIDTH * 0.999):
+        jres = {}
+        if jjobs:
+            junction_fitted += len(jjobs)
+            for (i, Cs, Ss, _), r in zip(jjobs, _fit_junction_chunk(jobs, jjobs, x_pix, v_pix, q_sub)):
+                jres[i] = (Ss,) + r
+        for i, ((by, bx, pix, Fb, C1, C2, S1, S2, box_x), edge) in enumerate(zip(jobs, res)):
+            chosen = _decide(S1, S2, edge, jres.get(i), q_sub[own])
+            if chosen is None:
                 continue
+            kind, block, chi, w = chosen
             accepted[by, bx] = True
+            chi_cl_sum += edge[4]
+            chi_e_sum += chi
             widths.append(w)
-            chi_cl_sum += chi_c
-            chi_e_sum += chi_e
-            cov = edge_coverage(q_sub[own], np.array([theta]), np.array([d]), np.array([w]))[0]
-            block = S1[None, :] + cov[:, None] * (S2 - S1)[None, :]
+            junction_accepted += kind == "junction"
             if keep_size:                              # the fine texels' area average: the texel's coverage
                 out_values[by, bx] = block.mean(axis=0)
                 if keep_size == "lsq":                 # replaced by the least-squares values below
@@ -392,7 +432,8 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
     return EdgeResult(base_texture=tex0, texture=texture, boundary_texels=int(boundary.sum()), fitted_texels=int(fitted),
                       accepted_texels=int(accepted.sum()), chi2={"classical": chi_cl_sum, "edge": chi_e_sum},
                       width_median=float(np.median(widths)) if widths else math.nan, accepted=accepted, factor=f,
-                      written_factor=written, written_as=keep_size or "fine", seconds=time.perf_counter() - t_start)
+                      written_factor=written, written_as=keep_size or "fine", junction_fitted=int(junction_fitted),
+                      junction_accepted=int(junction_accepted), seconds=time.perf_counter() - t_start)
 
 
 def apply_edge_reconstruction(result, captures, camera, *, progress=None, **options):
@@ -590,3 +631,135 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
     chi_e = cur + chi_orth
     return [(float(p[i, 0]), float(p[i, 1]), float(math.exp(p[i, 2])), float(chi_e[i]), float(chi_c[i]))
             for i in range(nb)]
+
+
+def _nearest_colour_votes(tx, valid, Cs, by, bx):
+    """The nearest of the colours ``Cs`` (L, K) (in log band values) of each classical texel of the
+    (2V + 1)² box around (by, bx), V = :data:`JUNCTION_VOTE_RADIUS`, flattened row by row; −1 where a texel is
+    outside the texture or not valid (``tx`` (H, W, K) band values, ``valid`` (H, W))."""
+    H, W = valid.shape
+    V = JUNCTION_VOTE_RADIUS
+    ys, xs = np.mgrid[by - V:by + V + 1, bx - V:bx + V + 1]
+    inside = (ys >= 0) & (ys < H) & (xs >= 0) & (xs < W)
+    ysc, xsc = np.clip(ys, 0, H - 1), np.clip(xs, 0, W - 1)
+    ok = inside & valid[ysc, xsc]
+    lt = np.log(np.maximum(tx[ysc, xsc], 1e-300))
+    d2 = np.sum((lt[:, :, None, :] - np.log(np.maximum(Cs, 1e-300))[None, None]) ** 2, axis=-1)
+    return np.where(ok, np.argmin(d2, axis=-1), -1).ravel()
+
+
+def _decide(S1, S2, edge, junction, q_own):
+    """Step 4 for one boundary texel: ("edge" or "junction", its own fine texels' values (n_own, C), χ², w), or
+    None to keep the classical texels.
+
+    ``edge`` is :func:`_fit_chunk`'s (θ, d, w, χ²_edge, χ²_classical); ``junction`` None or (S (L, C),
+    :func:`_fit_junction_chunk`'s result). The edge is used when χ²_edge < ACCEPT_RATIO · χ²_classical and
+    w < MAX_WIDTH; the junction when it passes the same test and beats the edge by the Bayesian information
+    criterion (two parameters more: χ²_junction + 2 ln N < χ²_edge, N the fitted values), whether or not the edge
+    itself passed. ``q_own`` (n_own, S, 2): the texel's fine texels' sub-points (:func:`edge_coverage`)."""
+    theta, d, w, chi_e, chi_c = edge
+    if junction is not None:
+        Ss, t1, d1, t2, d2, wj, chi_j, sigma, n_values = junction
+        if (chi_j < ACCEPT_RATIO * chi_c and wj < MAX_WIDTH * 0.999
+                and chi_j + 2.0 * math.log(max(n_values, 2.0)) < chi_e):
+            cov = junction_coverage(q_own, *(np.array([v]) for v in (t1, d1, t2, d2, wj)))[0]
+            return "junction", cov @ np.asarray(Ss)[sigma], chi_j, wj
+    if chi_e < ACCEPT_RATIO * chi_c and w < MAX_WIDTH * 0.999:
+        cov = edge_coverage(q_own, np.array([theta]), np.array([d]), np.array([w]))[0]
+        return "edge", S1[None, :] + cov[:, None] * (S2 - S1)[None, :], chi_e, w
+    return None
+
+
+def _junction_candidates():
+    """Starting geometries of the junction fit: (θ₁, d₁, θ₂, d₂) rows — θ₁ every 30°, the second line 60°, 90° or
+    120° from it, each line's offset on a 1-texel grid within ±3 texels."""
+    rows = []
+    for t1 in np.radians(np.arange(0, 180, 30)):
+        for dt in np.radians((60.0, 90.0, 120.0)):
+            for d1 in np.arange(-3.0, 3.01, 1.0):
+                for d2 in np.arange(-3.0, 3.01, 1.0):
+                    rows.append((t1, d1, t1 + dt, d2))
+    return np.array(rows)
+
+
+def _fit_junction_chunk(jobs, jjobs, x_pix, v_pix, q_sub):
+    """Step 3b: two crossing ramps (θ₁, d₁, θ₂, d₂, w) with a colour per quadrant, per junction job, fitted to the
+    pixels' body values in all bands (noise-weighted). The quadrants' colours and the start come from the
+    classical texels' nearest colours around the texel (the candidate of :func:`_junction_candidates` whose
+    quadrants hold the fewest texels of another colour than their majority); Levenberg–Marquardt then fits the
+    geometry with those colours held. Returns (θ₁, d₁, θ₂, d₂, w, χ², quadrant colours (4,), values) per job;
+    χ² is +inf where the quadrants' colours are fewer than three (a two-colour boundary)."""
+    nb = len(jjobs)
+    P = max(len(jobs[i][2]) for i, *_ in jjobs)
+    T = q_sub.shape[0]
+    K = x_pix.shape[1]
+    Lmax = max(len(Cs) for _, Cs, _, _ in jjobs)
+    # the start: label votes of the classical texels around b, for every candidate geometry at once
+    cands = _junction_candidates()
+    V = JUNCTION_VOTE_RADIUS
+    gy, gx = np.mgrid[-V:V + 1, -V:V + 1]
+    pts = np.stack([gx.ravel(), gy.ravel()], axis=1).astype(float)
+    side1 = (pts[None, :, 0] * np.cos(cands[:, 0:1]) + pts[None, :, 1] * np.sin(cands[:, 0:1]) - cands[:, 1:2]) > 0
+    side2 = (pts[None, :, 0] * np.cos(cands[:, 2:3]) + pts[None, :, 1] * np.sin(cands[:, 2:3]) - cands[:, 3:4]) > 0
+    quad = 2 * side1.astype(int) + side2.astype(int)                                  # (N, Tv)
+    M = np.concatenate([(quad == k) for k in range(4)], axis=0).astype(float)          # (4N, Tv)
+    onehot = np.zeros((pts.shape[0], nb, Lmax))
+    for j, (_, _, _, vote) in enumerate(jjobs):
+        okv = vote >= 0
+        onehot[np.flatnonzero(okv), j, vote[okv]] = 1.0
+    counts = (M @ onehot.reshape(pts.shape[0], -1)).reshape(4, len(cands), nb, Lmax)
+    score = counts.max(axis=-1).sum(axis=0)                                           # (N, nb)
+    best = np.argmax(score, axis=0)
+    sigma = np.argmax(counts[:, best, np.arange(nb), :], axis=-1).T                    # (nb, 4)
+    p = np.concatenate([cands[best], np.full((nb, 1), math.log(0.5))], axis=1)
+
+    Fm = np.zeros((nb, P, T))
+    x = np.zeros((nb, P, K))
+    wgt = np.zeros((nb, P, K))
+    Cq = np.zeros((nb, 4, K))
+    nval = np.zeros(nb)
+    for j, (i, Cs, _, _) in enumerate(jjobs):
+        pix, Fb = jobs[i][2], jobs[i][3]
+        n = len(pix)
+        rs = np.maximum(Fb.sum(axis=1, keepdims=True), 1e-12)
+        Fm[j, :n] = Fb / rs
+        x[j, :n] = x_pix[pix]
+        wgt[j, :n] = 1.0 / v_pix[pix]
+        Cq[j] = Cs[np.minimum(sigma[j], len(Cs) - 1)]
+        nval[j] = n * K
+
+    def predict(q):
+        c = junction_coverage(q_sub, q[:, 0], q[:, 1], q[:, 2], q[:, 3], np.exp(q[:, 4]))   # (nb, T, 4)
+        return np.matmul(np.matmul(Fm, c), Cq)                                            # (nb, P, K)
+
+    def chi2(pred):
+        return np.sum(wgt * (x - pred) ** 2, axis=(1, 2))
+
+    lo = np.array([-np.inf, -5.0, -np.inf, -5.0, math.log(MIN_WIDTH)])
+    hi = np.array([np.inf, 5.0, np.inf, 5.0, math.log(MAX_WIDTH)])
+    lam = np.full(nb, 1e-2)
+    pred0 = predict(p)
+    cur = chi2(pred0)
+    eps = 1e-3
+    sw = np.sqrt(wgt)
+    for _ in range(LM_ITERATIONS):
+        J = np.zeros((nb, P * K, 5))
+        for k in range(5):
+            q = p.copy()
+            q[:, k] += eps
+            J[:, :, k] = ((predict(q) - pred0) * sw).reshape(nb, -1) / eps
+        r = ((x - pred0) * sw).reshape(nb, -1)
+        JtJ = np.einsum("bpi,bpj->bij", J, J)
+        Jtr = np.einsum("bpi,bp->bi", J, r)
+        step = np.linalg.solve(JtJ + lam[:, None, None] * (np.einsum("bii->bi", JtJ)[:, :, None] * np.eye(5)
+                                                            + 1e-9 * np.eye(5)), Jtr[:, :, None])[:, :, 0]
+        new = np.clip(p + step, lo, hi)
+        pred_new = predict(new)
+        l_new = chi2(pred_new)
+        ok = l_new < cur
+        p[ok], cur[ok], pred0[ok] = new[ok], l_new[ok], pred_new[ok]
+        lam = np.where(ok, lam * 0.3, lam * 10.0)
+    few = np.array([len(np.unique(sg)) < 3 for sg in sigma])
+    cur = np.where(few, np.inf, cur)
+    return [(float(p[j, 0]), float(p[j, 1]), float(p[j, 2]), float(p[j, 3]), float(math.exp(p[j, 4])),
+             float(cur[j]), sigma[j].copy(), float(nval[j])) for j in range(nb)]
