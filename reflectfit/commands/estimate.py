@@ -189,7 +189,9 @@ def _write_texture(tex, captures, camera, out):
           + ", ".join(f"{q:.3g}" for q in quality)
           + (f"; texture refinement {'accepted' if tex.refinement.accepted else 'not accepted'}"
              if tex.refinement is not None else "")
-          + (f"; {tex.edges.accepted_texels} boundary texels with a sharp edge" if tex.edges is not None else "")
+          + (f"; {tex.edges.accepted_texels} boundary texels with a sharp edge"
+             + (f" ({tex.edges.junction_accepted} at junctions)" if tex.edges.junction_accepted else "")
+             if tex.edges is not None else "")
           + (f"; {tex.materials.count} materials, ΔE00 to the free texture median "
              f"{tex.materials.residual_delta_e00['median']:.2f} / 95th "
              f"{tex.materials.residual_delta_e00['p95']:.2f}" if tex.materials is not None else ""),

@@ -42,11 +42,25 @@ Steps
    mixing gradient, d by a grid, then Levenberg–Marquardt on (θ, d, log w) with w in [:data:`MIN_WIDTH`,
    :data:`MAX_WIDTH`]. Only the component of the residual along C₂ − C₁ depends on the parameters, so the fit works
    on the pixels' mixing fractions a_p = ⟨x_p − C₁, C₂ − C₁⟩_σ / ‖C₂ − C₁‖²_σ.
+3b. **junctions** (:data:`JUNCTIONS`) — where three or more labels have at least :data:`MIN_COLOUR_TEXELS`
+   non-boundary texels within :data:`JUNCTION_COLOUR_RADIUS` texels of b (up to :data:`JUNCTION_MAX_COLOURS`,
+   their medians as in step 2), b is also fitted with **two crossing ramps** (θ₁, d₁, θ₂, d₂, one width w) whose
+   four quadrants each hold one of those colours: S_t = Σ_q c_qt S_σ(q), c_qt the mean over texel t of the
+   products φ₁ φ₂, φ₁ (1 − φ₂), … (:func:`junction_coverage`). This covers a checkerboard corner (two colours on
+   opposite quadrants), four colours at a cross, a T (two quadrants of one colour), and two parallel boundaries
+   (a stripe between two regions). Start: each classical texel within :data:`JUNCTION_VOTE_RADIUS` texels of b
+   takes its nearest colour; of a grid of geometries (:func:`_junction_candidates`) the one whose quadrants hold
+   the most texels of their majority colour gives the start and σ (fewer than three colours: no junction).
+   Levenberg–Marquardt then fits the five parameters with σ held, on the pixels' body values in all bands,
+   noise-weighted, through the same footprint weights.
 4. **evidence, per boundary texel** — the edge replaces b's classical value only when its residual over the same
    pixels is lower than that of the classical texels (χ²_edge < :data:`ACCEPT_RATIO` · χ²_classical, both through
    the same footprint weights) and w < :data:`MAX_WIDTH`: a smooth blend is explained better by the classical
-   texels (which follow it) than by a ramp of at most :data:`MAX_WIDTH` texels, so it stays as it was.
-5. **texture** — accepted boundary texels get S₁ + c_t (S₂ − S₁) on their own fine texels (from their own fit);
+   texels (which follow it) than by a ramp of at most :data:`MAX_WIDTH` texels, so it stays as it was. The
+   junction is used instead when it passes the same test and beats the edge by the Bayesian information criterion
+   (two parameters more: χ²_junction + 2 ln N < χ²_edge, N the fitted values; :func:`_decide`).
+5. **texture** — accepted boundary texels get S₁ + c_t (S₂ − S₁) (a junction: Σ_q c_qt S_σ(q)) on their own fine
+   texels (from their own fit);
    every other fine texel is the classical texture sampled bilinearly at its centre (for EDGE_FACTOR = 1: the
    classical texel itself). ``seen`` is the classical texel's.
 5b. **a texture of the classical size** (``keep_size``: ``--texture-size`` given, or the finer raster would pass
@@ -56,8 +70,8 @@ Steps
    texel; the least-squares values overshoot slightly on either side of it, which area averages do not), every
    other texel its classical value (benchmarks/RESULTS_textures.md, "Sharp edges at a fixed texture size").
 
-Limits: two colours per boundary texel (near a junction of three or more regions the straight two-colour edge fits
-worse than the classical texels and is not used); the boundary is straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
+Limits: at most four colours per boundary texel, meeting as two straight crossing lines (a Y junction of three
+rays at 120° is held only approximately, as a T); the boundaries are straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
 the u seam is not wrapped in the neighbourhoods (texels next to it keep their classical values).
 """
 
@@ -100,8 +114,13 @@ LM_ITERATIONS = 10
 JUNCTIONS = True
 #: Most colours of a junction (two crossing lines: four quadrants).
 JUNCTION_MAX_COLOURS = 4
+#: The colours of a junction are taken from non-boundary texels within this many texels (Chebyshev; at least
+#: :data:`MIN_COLOUR_TEXELS` of each). Chosen on the dev case checker-3 (5, 7, 9: ΔE00 p95 3.93, 2.90, 2.86 with
+#: a vote radius of 4; RESULTS_textures.md, "Junctions of three colours").
+JUNCTION_COLOUR_RADIUS = 7
 #: Half side (classical texels, Chebyshev) of the box of classical texels whose labels start a junction fit.
-JUNCTION_VOTE_RADIUS = 4
+#: Chosen on checker-3 (4, 5, 6: p95 2.90, 2.56, 2.48 with JUNCTION_COLOUR_RADIUS = 7 and a start grid of ±3).
+JUNCTION_VOTE_RADIUS = 5
 #: Sub-points per side per classical texel at which a texel's coverage is averaged.
 _SUBPOINTS = 4
 #: Boundary texels fitted at once (memory: chunk × pixels × box texels floats).
@@ -371,7 +390,15 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
             if len(order) < 2 or counts[order[1]] < MIN_COLOUR_TEXELS:
                 continue
             l1, l2 = order[0], order[1]
-            labels = [int(l) for l in order[:JUNCTION_MAX_COLOURS] if counts[l] >= MIN_COLOUR_TEXELS]
+            if JUNCTION_COLOUR_RADIUS != COLOUR_RADIUS:
+                jy0, jy1 = max(by - JUNCTION_COLOUR_RADIUS, 0), min(by + JUNCTION_COLOUR_RADIUS + 1, H)
+                jx0, jx1 = max(bx - JUNCTION_COLOUR_RADIUS, 0), min(bx + JUNCTION_COLOUR_RADIUS + 1, W)
+            else:
+                jy0, jy1, jx0, jx1 = y0, y1, x0, x1
+            jwin = lab[jy0:jy1, jx0:jx1]
+            jcounts = np.bincount(jwin[jwin >= 0].ravel(), minlength=len(centres))
+            labels = [int(l) for l in np.argsort(jcounts)[::-1][:JUNCTION_MAX_COLOURS]
+                      if jcounts[l] >= MIN_COLOUR_TEXELS]
             sel1, sel2 = win == l1, win == l2
             C1 = np.median(tx[y0:y1, x0:x1][sel1], axis=0)
             C2 = np.median(tx[y0:y1, x0:x1][sel2], axis=0)
@@ -389,8 +416,8 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
             jobs.append((by, bx, pix, Fb, C1, C2, S1, S2, box_x))
             if JUNCTIONS and len(labels) >= 3:
                 # step 3b: the colours of a junction, and the classical texels' nearest colour around b (to start)
-                Cs = np.stack([np.median(tx[y0:y1, x0:x1][win == l], axis=0) for l in labels])
-                Ss = np.stack([np.median(values0[y0:y1, x0:x1][win == l], axis=0) for l in labels])
+                Cs = np.stack([np.median(tx[jy0:jy1, jx0:jx1][jwin == l], axis=0) for l in labels])
+                Ss = np.stack([np.median(values0[jy0:jy1, jx0:jx1][jwin == l], axis=0) for l in labels])
                 jjobs.append((len(jobs) - 1, Cs, Ss, _nearest_colour_votes(tx, valid, Cs, by, bx)))
         if not jobs:
             continue
@@ -672,12 +699,12 @@ def _decide(S1, S2, edge, junction, q_own):
 
 def _junction_candidates():
     """Starting geometries of the junction fit: (θ₁, d₁, θ₂, d₂) rows — θ₁ every 30°, the second line 60°, 90° or
-    120° from it, each line's offset on a 1-texel grid within ±3 texels."""
+    120° from it, each line's offset on a 1-texel grid within ±4 texels (the vote box's half side is 5)."""
     rows = []
     for t1 in np.radians(np.arange(0, 180, 30)):
         for dt in np.radians((60.0, 90.0, 120.0)):
-            for d1 in np.arange(-3.0, 3.01, 1.0):
-                for d2 in np.arange(-3.0, 3.01, 1.0):
+            for d1 in np.arange(-4.0, 4.01, 1.0):
+                for d2 in np.arange(-4.0, 4.01, 1.0):
                     rows.append((t1, d1, t1 + dt, d2))
     return np.array(rows)
 

@@ -223,7 +223,10 @@ def _report_md(result, quality, de_stats, files):
     if e is not None:
         lines += ["## Sharp boundaries", "",
                   f"{e['accepted_texels']} of {e['boundary_texels']} boundary texels of the classical texture hold a "
-                  f"reconstructed sharp edge (fitted: {e['fitted_texels']}; median ramp width "
+                  f"reconstructed sharp edge (fitted: {e['fitted_texels']}"
+                  + (f"; of them {e['junction_accepted']} a junction of three or more colours, of "
+                     f"{e['junction_fitted']} fitted" if e.get("junction_fitted") else "")
+                  + "; median ramp width "
                   + ("—" if e["width_median_texels"] is None else f"{e['width_median_texels']:.2f}")
                   + " classical texels); "
                   + (f"texture {e['factor']}× finer along u and v where any edge is accepted"
