@@ -266,7 +266,8 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
                "dE_p95": float(np.percentile(de, 95)), "new_view_pct": 100 * out["new view+light"],
                "new_view_seen_pct": 100 * out["seen only"], "new_illuminant_pct": 100 * out["new illuminant A"],
                "size": e.diagnostics["texture_size"], "seconds": secs, "decision": decision,
-               "fill": (e.diagnostics or {}).get("unseen_fill")}
+               "fill": (e.diagnostics or {}).get("unseen_fill"),
+               "edges": (e.diagnostics or {}).get("edge_reconstruction")}
         if getattr(e, "materials", None) is not None:
             row["residual"] = e.materials.residual_delta_e00
         if getattr(e, "refinement", None) is not None:
@@ -324,7 +325,7 @@ def main(argv=None):
           "| ΔE00 median | ΔE00 p95 | new view+light % | new view+light, seen surface % | new illuminant % | "
           "estimate s |" + extra)
     print("|---" * (12 + args.command_path + bool(kinds) + args.materials + 3 * args.refine) + "|")
-    fills = []
+    fills, edges = [], []
     with tempfile.TemporaryDirectory() as d:
         for name, pattern, colours, softness, which, *scene in cases:
             for r in run_case(name, pattern, colours, softness, Path(d), materials=args.materials,
@@ -351,6 +352,8 @@ def main(argv=None):
                       f"{r['seconds']:.1f} |{res}", flush=True)
                 if r["fill"] is not None and r["variant"] in ("edges", "command"):
                     fills.append((name, r["fill"]))
+                if r["edges"] is not None and r["variant"] in ("edges", "command"):
+                    edges.append((name, r["edges"]))
     for name, f in fills:                            # the unseen texels' fill rule (texture_fill), per case
         bins = ", ".join(f"{b['from_texels']:g}–{_texels(b['to_texels'])}: {_texels(b['length_texels'])}"
                          for b in f["bins"])
@@ -359,6 +362,10 @@ def main(argv=None):
               + (f"band {f['band_texels']:g} texels, {f['held_out_texels']} held out; predicted ΔE*ab² on the "
                  f"unseen texels {err['chosen']:.3g} (nearest {err['nearest']:.3g}, mean {err['mean']:.3g})"
                  if err else f.get("note", "")))
+    for name, e in edges:                            # the sharp boundaries (texture_edges), per case
+        print(f"\nsharp boundaries, {name}: {e['accepted_texels']} of {e['boundary_texels']} boundary texels "
+              f"accepted (fitted {e['fitted_texels']}), of them {e.get('junction_accepted', 0)} junctions "
+              f"(fitted {e.get('junction_fitted', 0)}); {e['seconds']:.1f} s")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak RSS of this process: {peak:.0f} MiB")
 
