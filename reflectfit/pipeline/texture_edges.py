@@ -85,6 +85,7 @@ from ..errors import InputError
 
 __all__ = ["EdgeResult", "reconstruct_edges", "apply_edge_reconstruction", "edge_coverage", "junction_coverage",
            "default_factor", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS", "JUNCTIONS", "JUNCTION_MAX_COLOURS",
+           "JUNCTION_COLOUR_RADIUS", "JUNCTION_VOTE_RADIUS",
            "COLOUR_RADIUS", "MIN_COLOUR_TEXELS", "MIN_WIDTH", "MAX_WIDTH", "ACCEPT_RATIO", "FOOTPRINT_POINTS",
            "BOUNDARY_DILATE", "SEEN_MIN"]
 
@@ -390,11 +391,8 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
             if len(order) < 2 or counts[order[1]] < MIN_COLOUR_TEXELS:
                 continue
             l1, l2 = order[0], order[1]
-            if JUNCTION_COLOUR_RADIUS != COLOUR_RADIUS:
-                jy0, jy1 = max(by - JUNCTION_COLOUR_RADIUS, 0), min(by + JUNCTION_COLOUR_RADIUS + 1, H)
-                jx0, jx1 = max(bx - JUNCTION_COLOUR_RADIUS, 0), min(bx + JUNCTION_COLOUR_RADIUS + 1, W)
-            else:
-                jy0, jy1, jx0, jx1 = y0, y1, x0, x1
+            jy0, jy1 = max(by - JUNCTION_COLOUR_RADIUS, 0), min(by + JUNCTION_COLOUR_RADIUS + 1, H)
+            jx0, jx1 = max(bx - JUNCTION_COLOUR_RADIUS, 0), min(bx + JUNCTION_COLOUR_RADIUS + 1, W)
             jwin = lab[jy0:jy1, jx0:jx1]
             jcounts = np.bincount(jwin[jwin >= 0].ravel(), minlength=len(centres))
             labels = [int(l) for l in np.argsort(jcounts)[::-1][:JUNCTION_MAX_COLOURS]
