@@ -411,3 +411,35 @@ def test_junction_needs_to_beat_the_edge_by_the_bic_penalty():
     assert te._decide(S[0], S[1], worse_than_classical, junction(6000.0), q_own) is None
     assert te._decide(S[0], S[1], worse_than_classical, junction(4000.0), q_own)[0] == "junction"
     assert te._decide(S[0], S[1], edge, junction(100.0, w=te.MAX_WIDTH), q_own)[0] == "edge"
+
+
+@pytest.mark.slow
+def test_checkerboard_corners_are_reconstructed_as_junctions(tmp_path, monkeypatch):
+    """The three-colour checkerboard (colours of the checker-3 benchmark case) on the 96×72 test sphere: with the
+    junction model some boundary texels take a junction, and on the fine texels of the texels that changed
+    (those whose value differs from the two-colour-only reconstruction) the mean |S − S_true| after one global
+    scale is at most 0.8 of the two-colour-only texture's (measured 0.024 against 0.046, i.e. 0.52, on 1864 changed
+    fine texels; 598 junctions used of 1032 fitted)."""
+    from reflectfit.pipeline import texture_edges as te
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.sensors import default_camera
+
+    cam = default_camera()
+    pattern, colours = "checker", ["magenta", "yellow green", "neutral 8 (.23 D)"]
+    cap, scene, truth, info = _capture(tmp_path, pattern, colours, 0.0)
+    est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], sharp_edges=False)
+    monkeypatch.setattr(te, "JUNCTIONS", False)
+    two = te.reconstruct_edges(est, [cap], cam, factor=2)
+    monkeypatch.setattr(te, "JUNCTIONS", True)
+    r = te.reconstruct_edges(est, [cap], cam, factor=2)
+    assert r.junction_accepted > 0, r.summary()
+    assert two.junction_fitted == 0 and r.accepted_texels >= two.accepted_texels, (two.summary(), r.summary())
+    true_S, _ = _truth_on(r.texture, pattern, colours)
+    changed = np.any(np.abs(r.texture.values - two.texture.values) > 1e-9, axis=-1) & (r.texture.seen > 0.9)
+    assert changed.sum() > 20, changed.sum()
+    seen = r.texture.seen > 0.9
+    err = []
+    for vals in (r.texture.values, two.texture.values):
+        k = float(np.sum(vals[seen] * true_S[seen]) / np.sum(vals[seen] ** 2))
+        err.append(float(np.mean(np.abs(k * vals[changed] - true_S[changed]))))
+    assert err[0] <= 0.8 * err[1], (err, int(changed.sum()), r.summary())
