@@ -713,9 +713,9 @@ def _fit_junction_chunk(jobs, jjobs, x_pix, v_pix, q_sub):
     classical texels' nearest colours around the texel (the candidate of :func:`_junction_candidates` whose
     quadrants hold the fewest texels of another colour than their majority); Levenberg–Marquardt then fits the
     geometry with those colours held. Returns (θ₁, d₁, θ₂, d₂, w, χ², quadrant colours (4,), values) per job;
-    χ² is +inf where the quadrants' colours are fewer than three (a two-colour boundary)."""
+    where the quadrants' colours are fewer than three (a two-colour boundary) the start is returned unfitted, with
+    χ² = +inf."""
     nb = len(jjobs)
-    P = max(len(jobs[i][2]) for i, *_ in jjobs)
     T = q_sub.shape[0]
     K = x_pix.shape[1]
     Lmax = max(len(Cs) for _, Cs, _, _ in jjobs)
@@ -736,21 +736,31 @@ def _fit_junction_chunk(jobs, jjobs, x_pix, v_pix, q_sub):
     score = counts.max(axis=-1).sum(axis=0)                                           # (N, nb)
     best = np.argmax(score, axis=0)
     sigma = np.argmax(counts[:, best, np.arange(nb), :], axis=-1).T                    # (nb, 4)
-    p = np.concatenate([cands[best], np.full((nb, 1), math.log(0.5))], axis=1)
+    p0 = np.concatenate([cands[best], np.full((nb, 1), math.log(0.5))], axis=1)
+    few = np.array([len(np.unique(sg)) < 3 for sg in sigma])
+    out = [(*(float(v) for v in p0[j, :4]), 0.5, math.inf, sigma[j].copy(), 0.0) for j in range(nb)]
+    keep = np.flatnonzero(~few)                     # fewer than three colours: a two-colour boundary, not fitted
+    if keep.size == 0:
+        return out
+    p = p0[keep]
+    sigma_k = sigma[keep]
+    jj = [jjobs[j] for j in keep]
+    nb = len(jj)
+    P = max(len(jobs[i][2]) for i, *_ in jj)
 
     Fm = np.zeros((nb, P, T))
     x = np.zeros((nb, P, K))
     wgt = np.zeros((nb, P, K))
     Cq = np.zeros((nb, 4, K))
     nval = np.zeros(nb)
-    for j, (i, Cs, _, _) in enumerate(jjobs):
+    for j, (i, Cs, _, _) in enumerate(jj):
         pix, Fb = jobs[i][2], jobs[i][3]
         n = len(pix)
         rs = np.maximum(Fb.sum(axis=1, keepdims=True), 1e-12)
         Fm[j, :n] = Fb / rs
         x[j, :n] = x_pix[pix]
         wgt[j, :n] = 1.0 / v_pix[pix]
-        Cq[j] = Cs[np.minimum(sigma[j], len(Cs) - 1)]
+        Cq[j] = Cs[np.minimum(sigma_k[j], len(Cs) - 1)]
         nval[j] = n * K
 
     def predict(q):
@@ -784,7 +794,7 @@ def _fit_junction_chunk(jobs, jjobs, x_pix, v_pix, q_sub):
         ok = l_new < cur
         p[ok], cur[ok], pred0[ok] = new[ok], l_new[ok], pred_new[ok]
         lam = np.where(ok, lam * 0.3, lam * 10.0)
-    few = np.array([len(np.unique(sg)) < 3 for sg in sigma])
-    cur = np.where(few, np.inf, cur)
-    return [(float(p[j, 0]), float(p[j, 1]), float(p[j, 2]), float(p[j, 3]), float(math.exp(p[j, 4])),
-             float(cur[j]), sigma[j].copy(), float(nval[j])) for j in range(nb)]
+    for j, k in enumerate(keep):
+        out[k] = (float(p[j, 0]), float(p[j, 1]), float(p[j, 2]), float(p[j, 3]), float(math.exp(p[j, 4])),
+                  float(cur[j]), sigma[k].copy(), float(nval[j]))
+    return out
