@@ -3,7 +3,10 @@
 The helpers are checked against independent references (the exact area fraction of a half-plane, scipy's linear
 interpolation); the method on the 96×72 painted spheres of tests/test_pipeline_texture.py (full well 8000 e⁻, read
 noise 3 e⁻): a sharp two-colour boundary is reconstructed closer to the truth than the classical texels hold it,
-a smooth four-colour blend is left as it was.
+a smooth four-colour blend is left as it was, and a three-colour checkerboard's corners are reconstructed as
+junctions closer to the truth than the two-colour edges alone. The junction model on synthetic texels (exact
+footprint means of a sharp truth plus noise): a three-colour corner beats the classical texels by a stated
+margin, a two-colour edge is left exactly as the edge alone makes it, and the BIC choice between them.
 """
 
 import numpy as np
