@@ -12,7 +12,7 @@ margin, a two-colour edge is left exactly as the edge alone makes it, and the BI
 import numpy as np
 import pytest
 
-from test_pipeline_texture import CASES, _capture
+from test_pipeline_texture import CASES, SCENE, _capture
 
 
 def test_edge_coverage_is_the_area_fraction_of_the_ramp():
@@ -360,7 +360,7 @@ def _reconstruct_texel(s, colours):
     if len(C) >= 3:
         jjob = (0, C, C, te._nearest_colour_votes(s["tx"], s["valid"], C, by, bx))
         junction = (C,) + te._fit_junction_chunk([job], [jjob], s["x_pix"], s["v_pix"], s["q_sub"])[0]
-    return te._decide(C[0], C[1], edge, junction, s["q_sub"][s["own"]]), edge, junction
+    return te._decide(C[0], C[1], edge, "edge", junction, s["q_sub"][s["own"]]), edge, junction
 
 
 def test_three_colour_junction_beats_the_classical_texels():
@@ -396,24 +396,29 @@ def test_two_colour_edge_is_unchanged_by_the_junction_model():
 
 def test_junction_needs_to_beat_the_edge_by_the_bic_penalty():
     """_decide: a junction whose χ² is below the edge's by less than 2 ln N (two parameters more; N = 300 fitted
-    values: 11.4) keeps the edge; by more, the junction is used; a junction worse than the classical texels, or
+    values: 11.4) keeps the edge; by more, the junction is used (against a strip, one parameter fewer than the
+    junction, the penalty is ln N); a junction worse than the classical texels, or
     with a ramp at the width bound, is not used."""
     from reflectfit.pipeline import texture_edges as te
 
     S = np.array([[0.7, 0.2], [0.2, 0.6], [0.3, 0.8]])
     q_own = np.zeros((4, 4, 2))
-    edge = (0.0, 0.2, 0.5, 1000.0, 5000.0)
+    edge = (0.0, 0.2, 0.5, 1000.0, 5000.0, np.nan)
     penalty = 2.0 * np.log(300.0)
 
     def junction(chi, w=0.5):
         return (S, 0.0, 0.2, np.pi / 2, 0.1, w, chi, np.array([0, 1, 1, 2]), 300.0)
 
-    assert te._decide(S[0], S[1], edge, junction(1000.0 - penalty + 0.5), q_own)[0] == "edge"
-    assert te._decide(S[0], S[1], edge, junction(1000.0 - penalty - 0.5), q_own)[0] == "junction"
-    worse_than_classical = (0.0, 0.2, 0.5, 9000.0, 5000.0)
-    assert te._decide(S[0], S[1], worse_than_classical, junction(6000.0), q_own) is None
-    assert te._decide(S[0], S[1], worse_than_classical, junction(4000.0), q_own)[0] == "junction"
-    assert te._decide(S[0], S[1], edge, junction(100.0, w=te.MAX_WIDTH), q_own)[0] == "edge"
+    assert te._decide(S[0], S[1], edge, "edge", junction(1000.0 - penalty + 0.5), q_own)[0] == "edge"
+    assert te._decide(S[0], S[1], edge, "edge", junction(1000.0 - penalty - 0.5), q_own)[0] == "junction"
+    worse_than_classical = (0.0, 0.2, 0.5, 9000.0, 5000.0, np.nan)
+    assert te._decide(S[0], S[1], worse_than_classical, "edge", junction(6000.0), q_own) is None
+    assert te._decide(S[0], S[1], worse_than_classical, "edge", junction(4000.0), q_own)[0] == "junction"
+    assert te._decide(S[0], S[1], edge, "edge", junction(100.0, w=te.MAX_WIDTH), q_own)[0] == "edge"
+    # against a strip (four parameters: one fewer than the junction) the penalty is ln N
+    strip = (0.0, 0.2, 0.5, 1000.0, 5000.0, 1.0)
+    assert te._decide(S[0], S[1], strip, "strip", junction(1000.0 - penalty / 2 + 0.5), q_own)[0] == "strip"
+    assert te._decide(S[0], S[1], strip, "strip", junction(1000.0 - penalty / 2 - 0.5), q_own)[0] == "junction"
 
 
 @pytest.mark.slow
@@ -446,3 +451,93 @@ def test_checkerboard_corners_are_reconstructed_as_junctions(tmp_path, monkeypat
         k = float(np.sum(vals[seen] * true_S[seen]) / np.sum(vals[seen] ** 2))
         err.append(float(np.mean(np.abs(k * vals[changed] - true_S[changed]))))
     assert err[0] <= 0.8 * err[1], (err, int(changed.sum()), r.summary())
+
+
+def _line_errors(tex, truth_tex, pattern):
+    """ΔE00 (against the truth as rendered) of the texels of ``tex`` seen fully and lying wholly inside a line,
+    and of those wholly inside the background."""
+    from reflectfit import painted
+
+    purity, label = painted.region_purity(pattern, (tex.width, tex.height))
+    mask = (np.asarray(tex.seen) >= 0.99) & (purity >= 0.999)
+    de, _ = painted.texel_delta_e00(tex, painted.raster_truth_function(truth_tex), mask)
+    lab = label[mask]
+    return de[lab == 1], de[lab == 0]
+
+
+@pytest.mark.slow
+def test_thin_lines_keep_their_colour(tmp_path, monkeypatch):
+    """Lines about 3 pixels wide (the bench's lines-thin pattern at twice its width and period on a 128×96 capture):
+    every texel of such a line is a boundary texel, so its colour has no interior texel and the two-colour edge
+    has no second colour; without the strip model the written (2× finer) texture holds the classical texels
+    sampled bilinearly, blurred towards the background. With it the lines' texels must keep their colour.
+    Measured (2026-12-17, seed 3; ΔE00 against the truth as rendered, painted.raster_truth_function): line texels'
+    median 2.93 with strips, 10.26 without; the background's 95th percentile (its texels beside the lines) 2.33 /
+    11.21. Bounds: line median ≤ 5.0 and background p95 ≤ 4.0 (about 1.7× the measured values, under half the
+    failure's), and the fix at least halves the line median."""
+    from reflectfit import painted
+    from reflectfit.forward import simulate
+    from reflectfit.pipeline import texture_edges
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.sensors import default_camera
+
+    monkeypatch.setattr(painted, "LINE_WIDTH_V", 0.022)
+    monkeypatch.setattr(painted, "LINE_PERIOD_V", 0.11)
+    colours = ["yellow", "purplish blue"]
+    text = SCENE.read_text().replace('name="width" value="256"', 'name="width" value="128"') \
+        .replace('name="height" value="192"', 'name="height" value="96"')
+    scene = tmp_path / "painted_128.xml"
+    scene.write_text(text)
+    truth_tex, _ = painted.painted_texture("lines", colours, size=(512, 256))
+    truth = painted.textured_params(tmp_path / "truth_reflectance.exr", truth_tex)
+    cam = default_camera()
+    cap, _, info = simulate(scene, cam, truth, spp=128, seed=3, full_well=8000, read_noise=3)
+    est = estimate_texture([cap], [scene], cam, saturation=info["saturation"], sharp_edges=False)
+    results = {}
+    for thin in (True, False):
+        monkeypatch.setattr(texture_edges, "THIN_FEATURES", thin)
+        edges = texture_edges.reconstruct_edges(est, [cap], cam)
+        results[thin] = (edges,) + _line_errors(edges.texture, truth_tex, "lines")
+    edges, line, background = results[True]
+    _, line_off, background_off = results[False]
+    assert edges.strip_texels > 0 and results[False][0].strip_texels == 0
+    assert np.median(line) <= 5.0, (np.median(line), np.median(line_off))
+    assert np.median(line) <= 0.5 * np.median(line_off), (np.median(line), np.median(line_off))
+    assert np.percentile(background, 95) <= 4.0, (np.percentile(background, 95), np.percentile(background_off, 95))
+
+
+
+def test_strip_coverage_is_two_edges():
+    """A strip of half-width h at d is the half-plane beyond d − h less the half-plane beyond d + h (also when its
+    ramps overlap, 2h < w), within 0..1; a strip wider than the box covers what the edge at d − h covers."""
+    from reflectfit.pipeline.texture_edges import edge_coverage, strip_coverage
+
+    rng = np.random.default_rng(0)
+    q = rng.uniform(-3, 3, size=(50, 16, 2))
+    for theta, d, h, w in ((0.3, 0.2, 0.8, 0.5), (2.0, -1.0, 1.5, 1.0), (1.1, 0.0, 0.25, 0.5), (0.7, 0.3, 0.1, 2.0)):
+        t, dd, hh, ww = (np.array([v]) for v in (theta, d, h, w))
+        ref = edge_coverage(q, t, dd - hh, ww) - edge_coverage(q, t, dd + hh, ww)
+        got = strip_coverage(q, t, dd, hh, ww)
+        np.testing.assert_allclose(got, ref, atol=1e-12)
+        assert np.all((got >= 0) & (got <= 1))
+    wide = strip_coverage(q, np.array([0.4]), np.array([10.0]), np.array([9.0]), np.array([0.5]))
+    np.testing.assert_allclose(wide, edge_coverage(q, np.array([0.4]), np.array([1.0]), np.array([0.5])), atol=1e-12)
+
+
+def test_strip_jacobian_against_finite_differences():
+    from reflectfit.pipeline.texture_edges import _strip_jacobian, strip_coverage
+
+    rng = np.random.default_rng(1)
+    q = rng.uniform(-3, 3, size=(40, 64, 2))
+    p = np.array([[0.4, 0.3, np.log(0.9), np.log(0.7)], [2.2, -0.8, np.log(1.6), np.log(1.4)]])
+    c, J = _strip_jacobian(q, p)
+    np.testing.assert_allclose(c, strip_coverage(q, p[:, 0], p[:, 1], np.exp(p[:, 2]), np.exp(p[:, 3])), atol=1e-12)
+    for k in range(4):
+        e = np.zeros(4)
+        e[k] = 1e-6
+        fd = (_strip_jacobian(q, p + e)[0] - _strip_jacobian(q, p - e)[0]) / 2e-6
+        # the coverage is piecewise linear: central differences agree to rounding except for a texel with a
+        # sub-point within ±1e-6 of a kink, off by at most that sub-point's share (1/64) of its slope (measured:
+        # ≤ 2 of the 80 values per parameter, ≤ 0.0035)
+        err = np.abs(J[:, :, k] - fd)
+        assert np.mean(err < 1e-6) >= 0.95 and err.max() < 0.05, (k, err.max())

@@ -42,7 +42,16 @@ Steps
    mixing gradient, d by a grid, then Levenberg–Marquardt on (θ, d, log w) with w in [:data:`MIN_WIDTH`,
    :data:`MAX_WIDTH`]. Only the component of the residual along C₂ − C₁ depends on the parameters, so the fit works
    on the pixels' mixing fractions a_p = ⟨x_p − C₁, C₂ − C₁⟩_σ / ‖C₂ − C₁‖²_σ.
-3b. **junctions** (:data:`JUNCTIONS`) — where three or more labels have at least :data:`MIN_COLOUR_TEXELS`
+3b. **thin features** (:data:`THIN_FEATURES`) — a line a few texels wide has no interior texel (all of its texels
+   are boundary texels), so its colour is not found by step 2. Each boundary texel is therefore also fitted by a
+   strip of a third colour across C₁, c_t = mean over texel t of φ(n·(q − q_b) − d + h) − φ(n·(q − q_b) − d − h)
+   (:func:`strip_coverage`: the edge at d − h less the edge at d + h, half-width h ≥ :data:`MIN_STRIP_HALF_WIDTH`),
+   (C₃, S₃) the medians of the window's texels (boundary ones included) of the colour cluster of its texel farthest
+   from C₁ (more than 3 noise standard deviations); not where that cluster is the edge's C₂. Fitted as the edge
+   (θ from the classical fraction's second moments, a grid over h, Levenberg–Marquardt on (θ, d, log h, log w) with
+   the Jacobian in closed form); of edge and strip the one with the lower χ² + 2 × its number of parameters
+   (Akaike) goes to step 4.
+3c. **junctions** (:data:`JUNCTIONS`) — where three or more labels have at least :data:`MIN_COLOUR_TEXELS`
    non-boundary texels within :data:`JUNCTION_COLOUR_RADIUS` texels of b (up to :data:`JUNCTION_MAX_COLOURS`,
    their medians as in step 2), b is also fitted with **two crossing ramps** (θ₁, d₁, θ₂, d₂, one width w) whose
    four quadrants each hold one of those colours: S_t = Σ_q c_qt S_σ(q), c_qt the mean over texel t of the
@@ -53,14 +62,15 @@ Steps
    the most texels of their majority colour gives the start and σ (fewer than three colours: no junction).
    Levenberg–Marquardt then fits the five parameters with σ held, on the pixels' body values in all bands,
    noise-weighted, through the same footprint weights.
-4. **evidence, per boundary texel** — the edge replaces b's classical value only when its residual over the same
-   pixels is lower than that of the classical texels (χ²_edge < :data:`ACCEPT_RATIO` · χ²_classical, both through
-   the same footprint weights) and w < :data:`MAX_WIDTH`: a smooth blend is explained better by the classical
-   texels (which follow it) than by a ramp of at most :data:`MAX_WIDTH` texels, so it stays as it was. The
-   junction is used instead when it passes the same test and beats the edge by the Bayesian information criterion
-   (two parameters more: χ²_junction + 2 ln N < χ²_edge, N the fitted values; :func:`_decide`).
-5. **texture** — accepted boundary texels get S₁ + c_t (S₂ − S₁) (a junction: Σ_q c_qt S_σ(q)) on their own fine
-   texels (from their own fit);
+4. **evidence, per boundary texel** — the edge (or strip) replaces b's classical value only when its residual over
+   the same pixels is lower than that of the classical texels (χ²_edge < :data:`ACCEPT_RATIO` · χ²_classical, both
+   through the same footprint weights) and w < :data:`MAX_WIDTH`: a smooth blend is explained better by the
+   classical texels (which follow it) than by a ramp of at most :data:`MAX_WIDTH` texels, so it stays as it was.
+   The junction is used instead when it passes the same test and beats the edge or strip of step 3b by the
+   Bayesian information criterion (χ²_junction + (5 − k) ln N < χ², k = 3 parameters for an edge and 4 for a
+   strip, N the fitted values; :func:`_decide`).
+5. **texture** — accepted boundary texels get S₁ + c_t (S₂ − S₁) (S₁ + c_t (S₃ − S₁) for a strip; Σ_q c_qt S_σ(q)
+   for a junction) on their own fine texels (from their own fit);
    every other fine texel is the classical texture sampled bilinearly at its centre (for EDGE_FACTOR = 1: the
    classical texel itself). ``seen`` is the classical texel's.
 5b. **a texture of the classical size** (``keep_size``: ``--texture-size`` given, or the finer raster would pass
@@ -71,7 +81,8 @@ Steps
    other texel its classical value (benchmarks/RESULTS_textures.md, "Sharp edges at a fixed texture size").
 
 Limits: at most four colours per boundary texel, meeting as two straight crossing lines (a Y junction of three
-rays at 120° is held only approximately, as a T); the boundaries are straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
+rays at 120° is held only approximately, as a T), or a strip of a third colour across a background; the
+boundaries are straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
 the u seam is not wrapped in the neighbourhoods (texels next to it keep their classical values).
 """
 
@@ -84,9 +95,10 @@ import numpy as np
 from ..errors import InputError
 
 __all__ = ["EdgeResult", "reconstruct_edges", "apply_edge_reconstruction", "edge_coverage", "junction_coverage",
-           "default_factor", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS", "JUNCTIONS", "JUNCTION_MAX_COLOURS",
-           "JUNCTION_COLOUR_RADIUS", "JUNCTION_VOTE_RADIUS",
-           "COLOUR_RADIUS", "MIN_COLOUR_TEXELS", "MIN_WIDTH", "MAX_WIDTH", "ACCEPT_RATIO", "FOOTPRINT_POINTS",
+           "strip_coverage", "default_factor", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS", "JUNCTIONS",
+           "JUNCTION_MAX_COLOURS", "JUNCTION_COLOUR_RADIUS", "JUNCTION_VOTE_RADIUS", "COLOUR_RADIUS",
+           "MIN_COLOUR_TEXELS", "THIN_FEATURES", "MIN_STRIP_HALF_WIDTH", "MIN_WIDTH", "MAX_WIDTH", "ACCEPT_RATIO",
+           "FOOTPRINT_POINTS",
            "BOUNDARY_DILATE", "SEEN_MIN"]
 
 #: Fine texels per classical texel along u and along v of the output raster.
@@ -98,6 +110,11 @@ NEIGHBOURHOOD_TEXELS = 3
 COLOUR_RADIUS = 5
 #: Least number of non-boundary texels of the second colour within :data:`COLOUR_RADIUS`.
 MIN_COLOUR_TEXELS = 4
+#: Whether a boundary texel is also fitted by a strip of a third colour across C₁ (a line a few texels wide, whose
+#: colour has no interior texel): :func:`strip_coverage`, its colour from the window's texels.
+THIN_FEATURES = True
+#: Least half-width of a strip (classical texels).
+MIN_STRIP_HALF_WIDTH = 0.25
 #: Bounds of the ramp width w (classical texels).
 MIN_WIDTH = 0.1
 MAX_WIDTH = 2.0
@@ -159,6 +176,8 @@ class EdgeResult:
     boundary_texels: int = 0
     fitted_texels: int = 0
     accepted_texels: int = 0
+    #: Of those, the ones whose model is a strip (a thin feature, :data:`THIN_FEATURES`).
+    strip_texels: int = 0
     chi2: dict = field(default_factory=dict)
     width_median: float = math.nan
     accepted: np.ndarray = None
@@ -181,6 +200,7 @@ class EdgeResult:
                 "boundary_texels": int(self.boundary_texels),
                 "fitted_texels": int(self.fitted_texels), "accepted_texels": int(self.accepted_texels),
                 "junction_fitted": int(self.junction_fitted), "junction_accepted": int(self.junction_accepted),
+                "strip_texels": int(self.strip_texels),
                 "chi2": {k: float(v) for k, v in self.chi2.items()},
                 "width_median_texels": None if not np.isfinite(self.width_median) else float(self.width_median),
                 "seconds": round(float(self.seconds), 2)}
@@ -216,6 +236,51 @@ def junction_coverage(q, theta1, d1, theta2, d2, w):
     a, b = ramp(theta1, d1), ramp(theta2, d2)
     return np.stack([((1 - a) * (1 - b)).mean(axis=2), ((1 - a) * b).mean(axis=2), (a * (1 - b)).mean(axis=2),
                      (a * b).mean(axis=2)], axis=-1)
+
+
+def strip_coverage(q, theta, d, h, w):
+    """Mean over sub-points of φ(s − d + h) − φ(s − d − h), s = n·q: a strip of half-width h ≥ 0 centred at signed
+    distance d, the same ramp φ (width w) on both sides — the edge at d − h less the edge at d + h (φ is
+    non-decreasing, so the difference lies in 0..1). q (T, S, 2), θ, d, h, w arrays (B,) → coverage (B, T)."""
+    p = np.stack([theta, d, np.log(np.maximum(h, 1e-300)), np.log(w)], axis=1)
+    return _strip_parts(q, p)[0]
+
+
+def _strip_parts(q, p):
+    """The arrays of :func:`strip_coverage` and :func:`_strip_jacobian` at p = (θ, d, log h, log w) (B, 4), laid
+    out (S, B, T) so that the means over the S sub-points are sums of S planes: (c (B, T), u, u + r, u − r)."""
+    dt = q.dtype
+    theta, d, h, w = (np.asarray(x, dt) for x in (p[:, 0], p[:, 1], np.exp(p[:, 2]), np.exp(p[:, 3])))
+    qx, qy = q[:, :, 0].T[:, None, :], q[:, :, 1].T[:, None, :]                 # (S, 1, T)
+    wi = (1.0 / w)[None, :, None]
+    u = qx * np.cos(theta)[None, :, None] + qy * np.sin(theta)[None, :, None]
+    u -= d[None, :, None]
+    u *= wi
+    u += 0.5
+    r = (h / w)[None, :, None]
+    hi, lo = u + r, u - r
+    c = (np.clip(hi, 0.0, 1.0) - np.clip(lo, 0.0, 1.0)).sum(axis=0) / q.shape[1]
+    return c, u, hi, lo
+
+
+def _strip_jacobian(q, p):
+    """:func:`strip_coverage` at parameters p = (θ, d, log h, log w) (B, 4) and its derivatives: (c (B, T),
+    ∂c/∂p (B, T, 4)). With u = ½ + (n·q − d)/w, r = h/w and I± the indicators of 0 < u ± r < 1 (where the
+    ramps are not clipped): ∂c/∂θ = ⟨(I₊ − I₋) n′·q⟩/w, ∂c/∂d = −⟨I₊ − I₋⟩/w, ∂c/∂log h = r ⟨I₊ + I₋⟩,
+    ∂c/∂log w = −⟨(I₊ − I₋)(u − ½)⟩ − r ⟨I₊ + I₋⟩ (⟨·⟩ the mean over sub-points, n′ = (−sin θ, cos θ))."""
+    c, u, hi, lo = _strip_parts(q, p)
+    S = q.shape[1]
+    theta, w, r = (np.asarray(x, q.dtype) for x in (p[:, 0], np.exp(p[:, 3]), np.exp(p[:, 2] - p[:, 3])))
+    ip = ((hi > 0) & (hi < 1)).astype(q.dtype)
+    im = ((lo > 0) & (lo < 1)).astype(q.dtype)
+    m_both = (ip.sum(axis=0) + im.sum(axis=0)) * (r / S)[:, None]
+    diff = ip - im
+    qx, qy = q[:, :, 0].T[:, None, :], q[:, :, 1].T[:, None, :]
+    qn = qy * np.cos(theta)[None, :, None] - qx * np.sin(theta)[None, :, None]
+    m_diff = diff.sum(axis=0) / S
+    J = np.stack([(diff * qn).sum(axis=0) / (S * w[:, None]), -m_diff / w[:, None], m_both,
+                  -(diff * u).sum(axis=0) / S + 0.5 * m_diff - m_both], axis=-1)
+    return c, J
 
 
 def _footprint_grid(geometry, rows, size, n):
@@ -327,7 +392,11 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
         lab = np.where(d2 < best, i, lab)
         best = np.minimum(best, d2)
     interior = valid & ~boundary
+    lab_all = np.where(valid, lab, -1)
     lab = np.where(interior, lab, -1)
+    # texel noise standard deviations: for a thin feature the window's texel farthest from its main colour (RMS over
+    # bands in these units) names the feature's colour
+    sd = np.sqrt(np.where(valid[..., None], np.maximum(tv, 1e-300), np.inf))
 
     # pixels: body values, variances, footprints in fine texel coordinates -------------------------------------
     a_n, b_n = estimate.noise
@@ -378,30 +447,39 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
     own = (np.abs(q_cen[:, 0]) < 0.5) & (np.abs(q_cen[:, 1]) < 0.5)                # b's own fine texels
 
     cand = np.argwhere(boundary) if tree is not None else np.zeros((0, 2), int)
-    fitted = junction_fitted = junction_accepted = 0
+    fitted = strips = junction_fitted = junction_accepted = 0
     for start in range(0, len(cand), _CHUNK):
         chunk = cand[start:start + _CHUNK]
-        jobs, jjobs = [], []
+        jobs, strip_jobs, jjobs = [], [], []
         for by, bx in chunk:
             y0, y1 = max(by - COLOUR_RADIUS, 0), min(by + COLOUR_RADIUS + 1, H)
             x0, x1 = max(bx - COLOUR_RADIUS, 0), min(bx + COLOUR_RADIUS + 1, W)
             win = lab[y0:y1, x0:x1]
             counts = np.bincount(win[win >= 0].ravel(), minlength=len(centres))
             order = np.argsort(counts)[::-1]
-            if len(order) < 2 or counts[order[1]] < MIN_COLOUR_TEXELS:
+            if counts[order[0]] == 0:
                 continue
-            l1, l2 = order[0], order[1]
+            l1 = order[0]
+            sel1 = win == l1
             jy0, jy1 = max(by - JUNCTION_COLOUR_RADIUS, 0), min(by + JUNCTION_COLOUR_RADIUS + 1, H)
             jx0, jx1 = max(bx - JUNCTION_COLOUR_RADIUS, 0), min(bx + JUNCTION_COLOUR_RADIUS + 1, W)
             jwin = lab[jy0:jy1, jx0:jx1]
             jcounts = np.bincount(jwin[jwin >= 0].ravel(), minlength=len(centres))
             labels = [int(l) for l in np.argsort(jcounts)[::-1][:JUNCTION_MAX_COLOURS]
                       if jcounts[l] >= MIN_COLOUR_TEXELS]
-            sel1, sel2 = win == l1, win == l2
             C1 = np.median(tx[y0:y1, x0:x1][sel1], axis=0)
-            C2 = np.median(tx[y0:y1, x0:x1][sel2], axis=0)
             S1 = np.median(values0[y0:y1, x0:x1][sel1], axis=0)
-            S2 = np.median(values0[y0:y1, x0:x1][sel2], axis=0)
+            edge_colour = len(order) >= 2 and counts[order[1]] >= MIN_COLOUR_TEXELS
+            # a thin feature (THIN_FEATURES): its own colour has no interior texels; it is named by the window's
+            # texel farthest from C₁ (noise units), and held by the window's texels of that texel's colour
+            dist = np.sqrt(np.mean(((tx[y0:y1, x0:x1] - C1) / sd[y0:y1, x0:x1]) ** 2, axis=-1))
+            dist = np.where(lab_all[y0:y1, x0:x1] >= 0, np.nan_to_num(dist), -1.0)
+            l3 = lab_all[y0:y1, x0:x1].ravel()[int(np.argmax(dist))]
+            # (not where that colour is the second region's: a boundary between two regions is the edge's)
+            thin_colour = (THIN_FEATURES and l3 >= 0 and l3 != l1 and float(np.max(dist)) > 3.0
+                           and not (edge_colour and l3 == order[1]))
+            if not edge_colour and not thin_colour:
+                continue
             pix = tree.query_ball_point([bx, by], r=R + 0.5, p=np.inf)
             if len(pix) < 6:
                 continue
@@ -411,30 +489,50 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
                 continue                                       # at the texture's border (the u seam): not fitted
             Fb = _local_operator(X_pix[pix], Y_pix[pix], origin, side)
             box_x = tx_fine[int(origin[1]):int(origin[1]) + side, int(origin[0]):int(origin[0]) + side].reshape(-1, K)
-            jobs.append((by, bx, pix, Fb, C1, C2, S1, S2, box_x))
-            if JUNCTIONS and len(labels) >= 3:
-                # step 3b: the colours of a junction, and the classical texels' nearest colour around b (to start)
-                Cs = np.stack([np.median(tx[jy0:jy1, jx0:jx1][jwin == l], axis=0) for l in labels])
-                Ss = np.stack([np.median(values0[jy0:jy1, jx0:jx1][jwin == l], axis=0) for l in labels])
-                jjobs.append((len(jobs) - 1, Cs, Ss, _nearest_colour_votes(tx, valid, Cs, by, bx)))
-        if not jobs:
+            if edge_colour:
+                sel2 = win == order[1]
+                C2 = np.median(tx[y0:y1, x0:x1][sel2], axis=0)
+                S2 = np.median(values0[y0:y1, x0:x1][sel2], axis=0)
+                jobs.append((by, bx, pix, Fb, C1, C2, S1, S2, box_x))
+                if JUNCTIONS and len(labels) >= 3:
+                    # step 3c: the colours of a junction, and the classical texels' nearest colour around b (to start)
+                    Cs = np.stack([np.median(tx[jy0:jy1, jx0:jx1][jwin == l], axis=0) for l in labels])
+                    Ss = np.stack([np.median(values0[jy0:jy1, jx0:jx1][jwin == l], axis=0) for l in labels])
+                    jjobs.append((len(jobs) - 1, Cs, Ss, _nearest_colour_votes(tx, valid, Cs, by, bx)))
+            if thin_colour:
+                sel3 = lab_all[y0:y1, x0:x1] == l3
+                C3 = np.median(tx[y0:y1, x0:x1][sel3], axis=0)
+                S3 = np.median(values0[y0:y1, x0:x1][sel3], axis=0)
+                strip_jobs.append((by, bx, pix, Fb, C1, C3, S1, S3, box_x))
+        if not jobs and not strip_jobs:
             continue
-        fitted += len(jobs)
-        res = _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen)
+        # per boundary texel the better of its edge and its strip (Akaike: a strip has one parameter more)
+        best = {}
+        for kind, todo in (("edge", jobs), ("strip", strip_jobs)):
+            if not todo:
+                continue
+            res = _fit_chunk(todo, x_pix, v_pix, q_sub, q_cen, strip=kind == "strip")
+            for job, r in zip(todo, res):
+                score = r[3] + (2.0 if kind == "strip" else 0.0)
+                key = (job[0], job[1])
+                if key not in best or score < best[key][0]:
+                    best[key] = (score, job, r, kind)
         jres = {}
         if jjobs:
             junction_fitted += len(jjobs)
             for (i, Cs, Ss, _), r in zip(jjobs, _fit_junction_chunk(jobs, jjobs, x_pix, v_pix, q_sub)):
-                jres[i] = (Ss,) + r
-        for i, ((by, bx, pix, Fb, C1, C2, S1, S2, box_x), edge) in enumerate(zip(jobs, res)):
-            chosen = _decide(S1, S2, edge, jres.get(i), q_sub[own])
+                jres[(jobs[i][0], jobs[i][1])] = (Ss,) + r
+        fitted += len(best)
+        for _, (by, bx, pix, Fb, C1, C2, S1, S2, box_x), model, kind in best.values():
+            chosen = _decide(S1, S2, model, kind, jres.get((by, bx)), q_sub[own])
             if chosen is None:
                 continue
             kind, block, chi, w = chosen
             accepted[by, bx] = True
-            chi_cl_sum += edge[4]
+            chi_cl_sum += model[4]
             chi_e_sum += chi
             widths.append(w)
+            strips += kind == "strip"
             junction_accepted += kind == "junction"
             if keep_size:                              # the fine texels' area average: the texel's coverage
                 out_values[by, bx] = block.mean(axis=0)
@@ -455,7 +553,8 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
     else:
         texture = tex0                                 # nothing sharp: the texture as it was, at its own size
     return EdgeResult(base_texture=tex0, texture=texture, boundary_texels=int(boundary.sum()), fitted_texels=int(fitted),
-                      accepted_texels=int(accepted.sum()), chi2={"classical": chi_cl_sum, "edge": chi_e_sum},
+                      accepted_texels=int(accepted.sum()), strip_texels=int(strips),
+                      chi2={"classical": chi_cl_sum, "edge": chi_e_sum},
                       width_median=float(np.median(widths)) if widths else math.nan, accepted=accepted, factor=f,
                       written_factor=written, written_as=keep_size or "fine", junction_fitted=int(junction_fitted),
                       junction_accepted=int(junction_accepted), seconds=time.perf_counter() - t_start)
@@ -581,8 +680,9 @@ def _upsample(values, f):
     return along(along(values, 0), 1)
 
 
-def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
-    """(θ, d, w, χ²_edge, χ²_classical) per job, fitted together (padded to the largest neighbourhood)."""
+def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen, *, strip=False):
+    """(θ, d, w, χ²_model, χ²_classical, h) per job, fitted together (padded to the largest neighbourhood): a
+    straight edge (h NaN), or with ``strip`` a strip of C₂ on C₁ (:func:`strip_coverage`)."""
     nb = len(jobs)
     P = max(len(j[2]) for j in jobs)
     T = q_sub.shape[0]
@@ -611,51 +711,77 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen):
         dd = float(D @ D)
         a_cl[i] = (box_x - C1) @ D / max(dd, 1e-300)
 
-    def loss(theta, d, w):
-        c = edge_coverage(q_sub, theta, d, w)
-        pred = np.matmul(Fm, c[:, :, None])[:, :, 0]
+    if strip:                                        # single precision: the strip's many fits are memory-bound
+        Fm, q_sub = Fm.astype(np.float32), q_sub.astype(np.float32)
+
+    def coverage(p):
+        if strip:
+            return _strip_parts(q_sub, p)[0]
+        return edge_coverage(q_sub, p[:, 0], p[:, 1], np.exp(p[:, 2]))
+
+    def loss(p):
+        pred = np.matmul(Fm, coverage(p)[:, :, None])[:, :, 0].astype(float)
         return np.sum(h * (a - pred) ** 2, axis=1), pred
 
-    # initial direction: from the classical fraction's first moment over the box, towards C₂
     am = np.clip(a_cl, 0, 1)
-    dm = am - am.mean(axis=1, keepdims=True)
-    gx = dm @ q_cen[:, 0]
-    gy = dm @ q_cen[:, 1]
-    theta = np.arctan2(gy, gx)
-    w = np.full(nb, 0.5)
-    best_l, best_d = np.full(nb, np.inf), np.zeros(nb)
-    best_t = theta.copy()
-    for dt in (-0.35, 0.0, 0.35):
-        for d0 in np.linspace(-2.0, 2.0, 9):
-            l, _ = loss(theta + dt, np.full(nb, d0), w)
-            better = l < best_l
-            best_l[better], best_d[better], best_t[better] = l[better], d0, theta[better] + dt
-    p = np.stack([best_t, best_d, np.log(w)], axis=1)
-    lo = np.array([-np.inf, -3.0, math.log(MIN_WIDTH)])
-    hi = np.array([np.inf, 3.0, math.log(MAX_WIDTH)])
+    if strip:
+        # initial direction: the strip's normal is the minor axis of the classical fraction's second moments about
+        # its centroid (a strip spreads along itself); its centre the centroid's offset along the normal
+        wsum = np.maximum(am.sum(axis=1), 1e-12)
+        mx, my = (am @ q_cen[:, 0]) / wsum, (am @ q_cen[:, 1]) / wsum
+        dx, dy = q_cen[None, :, 0] - mx[:, None], q_cen[None, :, 1] - my[:, None]
+        cxx, cyy, cxy = (am * dx * dx).sum(1) / wsum, (am * dy * dy).sum(1) / wsum, (am * dx * dy).sum(1) / wsum
+        theta = 0.5 * np.arctan2(2 * cxy, cxx - cyy) + 0.5 * math.pi         # the minor axis
+        dc0 = mx * np.cos(theta) + my * np.sin(theta)
+        starts = [np.stack([theta, dc0, np.full(nb, math.log(hh)), np.full(nb, math.log(0.5))], 1)
+                  for hh in (0.5, 1.0, 1.5, 2.0)]
+        lo = np.array([-np.inf, -3.0, math.log(MIN_STRIP_HALF_WIDTH), math.log(MIN_WIDTH)])
+        hi = np.array([np.inf, 3.0, math.log(NEIGHBOURHOOD_TEXELS), math.log(MAX_WIDTH)])
+    else:
+        # initial direction: from the classical fraction's first moment over the box, towards C₂
+        dm = am - am.mean(axis=1, keepdims=True)
+        theta = np.arctan2(dm @ q_cen[:, 1], dm @ q_cen[:, 0])
+        starts = [np.stack([theta + dt, np.full(nb, d0), np.full(nb, math.log(0.5))], 1)
+                  for dt in (-0.35, 0.0, 0.35) for d0 in np.linspace(-2.0, 2.0, 9)]
+        lo = np.array([-np.inf, -3.0, math.log(MIN_WIDTH)])
+        hi = np.array([np.inf, 3.0, math.log(MAX_WIDTH)])
+    best_l, p = np.full(nb, np.inf), None
+    for q in starts:
+        l, _ = loss(q)
+        if p is None:
+            p = q.copy()
+        better = l < best_l
+        best_l[better], p[better] = l[better], q[better]
+    p = np.clip(p, lo, hi)
+    npar = p.shape[1]
     lam = np.full(nb, 1e-2)
-    cur, pred0 = loss(p[:, 0], p[:, 1], np.exp(p[:, 2]))
-    eps = np.array([1e-3, 1e-3, 1e-3])
+    cur, pred0 = loss(p)
+    eps = 1e-3
     for _ in range(LM_ITERATIONS):
-        J = np.zeros((nb, P, 3))
-        for k in range(3):
-            q = p.copy()
-            q[:, k] += eps[k]
-            _, pk = loss(q[:, 0], q[:, 1], np.exp(q[:, 2]))
-            J[:, :, k] = (pk - pred0) / eps[k]
+        if strip:                                    # the strip's Jacobian in closed form (_strip_jacobian)
+            _, Jc = _strip_jacobian(q_sub, p)
+            J = np.matmul(Fm, Jc).astype(float)
+        else:                                        # the edge's by forward differences
+            J = np.zeros((nb, P, npar))
+            for k in range(npar):
+                q = p.copy()
+                q[:, k] += eps
+                _, pk = loss(q)
+                J[:, :, k] = (pk - pred0) / eps
         r = a - pred0
         JtJ = np.einsum("bpi,bp,bpj->bij", J, h, J)
         Jtr = np.einsum("bpi,bp,bp->bi", J, h, r)
-        step = np.linalg.solve(JtJ + lam[:, None, None] * (np.einsum("bii->bi", JtJ)[:, :, None] * np.eye(3)
-                                                            + 1e-9 * np.eye(3)), Jtr[:, :, None])[:, :, 0]
+        step = np.linalg.solve(JtJ + lam[:, None, None] * (np.einsum("bii->bi", JtJ)[:, :, None] * np.eye(npar)
+                                                            + 1e-9 * np.eye(npar)), Jtr[:, :, None])[:, :, 0]
         new = np.clip(p + step, lo, hi)
-        l_new, pred_new = loss(new[:, 0], new[:, 1], np.exp(new[:, 2]))
+        l_new, pred_new = loss(new)
         ok = l_new < cur
         p[ok], cur[ok], pred0[ok] = new[ok], l_new[ok], pred_new[ok]
         lam = np.where(ok, lam * 0.3, lam * 10.0)
     chi_e = cur + chi_orth
-    return [(float(p[i, 0]), float(p[i, 1]), float(math.exp(p[i, 2])), float(chi_e[i]), float(chi_c[i]))
-            for i in range(nb)]
+    w_col = 3 if strip else 2
+    return [(float(p[i, 0]), float(p[i, 1]), float(math.exp(p[i, w_col])), float(chi_e[i]), float(chi_c[i]),
+             float(math.exp(p[i, 2])) if strip else math.nan) for i in range(nb)]
 
 
 def _nearest_colour_votes(tx, valid, Cs, by, bx):
@@ -673,25 +799,31 @@ def _nearest_colour_votes(tx, valid, Cs, by, bx):
     return np.where(ok, np.argmin(d2, axis=-1), -1).ravel()
 
 
-def _decide(S1, S2, edge, junction, q_own):
-    """Step 4 for one boundary texel: ("edge" or "junction", its own fine texels' values (n_own, C), χ², w), or
-    None to keep the classical texels.
+def _decide(S1, S2, model, kind, junction, q_own):
+    """Step 4 for one boundary texel: ("edge", "strip" or "junction", its own fine texels' values (n_own, C), χ²,
+    w), or None to keep the classical texels.
 
-    ``edge`` is :func:`_fit_chunk`'s (θ, d, w, χ²_edge, χ²_classical); ``junction`` None or (S (L, C),
-    :func:`_fit_junction_chunk`'s result). The edge is used when χ²_edge < ACCEPT_RATIO · χ²_classical and
-    w < MAX_WIDTH; the junction when it passes the same test and beats the edge by the Bayesian information
-    criterion (two parameters more: χ²_junction + 2 ln N < χ²_edge, N the fitted values), whether or not the edge
-    itself passed. ``q_own`` (n_own, S, 2): the texel's fine texels' sub-points (:func:`edge_coverage`)."""
-    theta, d, w, chi_e, chi_c = edge
+    ``model`` is :func:`_fit_chunk`'s (θ, d, w, χ²_model, χ²_classical, h) for the better of the texel's edge and
+    strip (``kind``; for a strip S2 is the strip's colour); ``junction`` None or (S (L, C),
+    :func:`_fit_junction_chunk`'s result). The edge or strip is used when χ²_model < ACCEPT_RATIO · χ²_classical and
+    w < MAX_WIDTH; the junction when it passes the same test and beats the edge or strip by the Bayesian
+    information criterion (χ²_junction + (5 − k) ln N < χ²_model, k = 3 parameters for an edge, 4 for a strip, N
+    the fitted values), whether or not that model itself passed. ``q_own`` (n_own, S, 2): the texel's fine
+    texels' sub-points (:func:`edge_coverage`)."""
+    theta, d, w, chi_e, chi_c, hw = model
     if junction is not None:
         Ss, t1, d1, t2, d2, wj, chi_j, sigma, n_values = junction
+        extra = 5 - (4 if kind == "strip" else 3)
         if (chi_j < ACCEPT_RATIO * chi_c and wj < MAX_WIDTH * 0.999
-                and chi_j + 2.0 * math.log(max(n_values, 2.0)) < chi_e):
+                and chi_j + extra * math.log(max(n_values, 2.0)) < chi_e):
             cov = junction_coverage(q_own, *(np.array([v]) for v in (t1, d1, t2, d2, wj)))[0]
             return "junction", cov @ np.asarray(Ss)[sigma], chi_j, wj
     if chi_e < ACCEPT_RATIO * chi_c and w < MAX_WIDTH * 0.999:
-        cov = edge_coverage(q_own, np.array([theta]), np.array([d]), np.array([w]))[0]
-        return "edge", S1[None, :] + cov[:, None] * (S2 - S1)[None, :], chi_e, w
+        if kind == "strip":
+            cov = strip_coverage(q_own, np.array([theta]), np.array([d]), np.array([hw]), np.array([w]))[0]
+        else:
+            cov = edge_coverage(q_own, np.array([theta]), np.array([d]), np.array([w]))[0]
+        return kind, S1[None, :] + cov[:, None] * (S2 - S1)[None, :], chi_e, w
     return None
 
 
