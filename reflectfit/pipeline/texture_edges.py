@@ -51,12 +51,26 @@ Steps
    (θ from the classical fraction's second moments, a grid over h, Levenberg–Marquardt on (θ, d, log h, log w) with
    the Jacobian in closed form); of edge and strip the one with the lower χ² + 2 × its number of parameters
    (Akaike) goes to step 4.
-4. **evidence, per boundary texel** — the edge replaces b's classical value only when its residual over the same
-   pixels is lower than that of the classical texels (χ²_edge < :data:`ACCEPT_RATIO` · χ²_classical, both through
-   the same footprint weights) and w < :data:`MAX_WIDTH`: a smooth blend is explained better by the classical
-   texels (which follow it) than by a ramp of at most :data:`MAX_WIDTH` texels, so it stays as it was.
-5. **texture** — accepted boundary texels get S₁ + c_t (S₂ − S₁) (or S₁ + c_t (S₃ − S₁) for a strip) on their own
-   fine texels (from their own fit);
+3c. **junctions** (:data:`JUNCTIONS`) — where three or more labels have at least :data:`MIN_COLOUR_TEXELS`
+   non-boundary texels within :data:`JUNCTION_COLOUR_RADIUS` texels of b (up to :data:`JUNCTION_MAX_COLOURS`,
+   their medians as in step 2), b is also fitted with **two crossing ramps** (θ₁, d₁, θ₂, d₂, one width w) whose
+   four quadrants each hold one of those colours: S_t = Σ_q c_qt S_σ(q), c_qt the mean over texel t of the
+   products φ₁ φ₂, φ₁ (1 − φ₂), … (:func:`junction_coverage`). This covers a checkerboard corner (two colours on
+   opposite quadrants), four colours at a cross, a T (two quadrants of one colour), and two parallel boundaries
+   (a stripe between two regions). Start: each classical texel within :data:`JUNCTION_VOTE_RADIUS` texels of b
+   takes its nearest colour; of a grid of geometries (:func:`_junction_candidates`) the one whose quadrants hold
+   the most texels of their majority colour gives the start and σ (fewer than three colours: no junction).
+   Levenberg–Marquardt then fits the five parameters with σ held, on the pixels' body values in all bands,
+   noise-weighted, through the same footprint weights.
+4. **evidence, per boundary texel** — the edge (or strip) replaces b's classical value only when its residual over
+   the same pixels is lower than that of the classical texels (χ²_edge < :data:`ACCEPT_RATIO` · χ²_classical, both
+   through the same footprint weights) and w < :data:`MAX_WIDTH`: a smooth blend is explained better by the
+   classical texels (which follow it) than by a ramp of at most :data:`MAX_WIDTH` texels, so it stays as it was.
+   The junction is used instead when it passes the same test and beats the edge or strip of step 3b by the
+   Bayesian information criterion (χ²_junction + (5 − k) ln N < χ², k = 3 parameters for an edge and 4 for a
+   strip, N the fitted values; :func:`_decide`).
+5. **texture** — accepted boundary texels get S₁ + c_t (S₂ − S₁) (S₁ + c_t (S₃ − S₁) for a strip; Σ_q c_qt S_σ(q)
+   for a junction) on their own fine texels (from their own fit);
    every other fine texel is the classical texture sampled bilinearly at its centre (for EDGE_FACTOR = 1: the
    classical texel itself). ``seen`` is the classical texel's.
 5b. **a texture of the classical size** (``keep_size``: ``--texture-size`` given, or the finer raster would pass
@@ -66,9 +80,9 @@ Steps
    texel; the least-squares values overshoot slightly on either side of it, which area averages do not), every
    other texel its classical value (benchmarks/RESULTS_textures.md, "Sharp edges at a fixed texture size").
 
-Limits: two colours per boundary texel (near a junction of three or more regions the straight two-colour edge fits
-worse than the classical texels and is not used; a strip is two colours too, its own and its
-background's); the boundary is straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
+Limits: at most four colours per boundary texel, meeting as two straight crossing lines (a Y junction of three
+rays at 120° is held only approximately, as a T), or a strip of a third colour across a background; the
+boundaries are straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
 the u seam is not wrapped in the neighbourhoods (texels next to it keep their classical values).
 """
 
@@ -80,9 +94,11 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["EdgeResult", "reconstruct_edges", "apply_edge_reconstruction", "edge_coverage", "default_factor", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS",
-           "COLOUR_RADIUS", "MIN_COLOUR_TEXELS", "THIN_FEATURES", "MIN_STRIP_HALF_WIDTH", "strip_coverage",
-           "MIN_WIDTH", "MAX_WIDTH", "ACCEPT_RATIO", "FOOTPRINT_POINTS",
+__all__ = ["EdgeResult", "reconstruct_edges", "apply_edge_reconstruction", "edge_coverage", "junction_coverage",
+           "strip_coverage", "default_factor", "EDGE_FACTOR", "NEIGHBOURHOOD_TEXELS", "JUNCTIONS",
+           "JUNCTION_MAX_COLOURS", "JUNCTION_COLOUR_RADIUS", "JUNCTION_VOTE_RADIUS", "COLOUR_RADIUS",
+           "MIN_COLOUR_TEXELS", "THIN_FEATURES", "MIN_STRIP_HALF_WIDTH", "MIN_WIDTH", "MAX_WIDTH", "ACCEPT_RATIO",
+           "FOOTPRINT_POINTS",
            "BOUNDARY_DILATE", "SEEN_MIN"]
 
 #: Fine texels per classical texel along u and along v of the output raster.
@@ -112,6 +128,17 @@ BOUNDARY_DILATE = 1
 SEEN_MIN = 0.5
 #: Levenberg–Marquardt iterations of the edge fit.
 LM_ITERATIONS = 10
+#: Whether boundary texels with three or more colours around them also get a junction fit (step 3b).
+JUNCTIONS = True
+#: Most colours of a junction (two crossing lines: four quadrants).
+JUNCTION_MAX_COLOURS = 4
+#: The colours of a junction are taken from non-boundary texels within this many texels (Chebyshev; at least
+#: :data:`MIN_COLOUR_TEXELS` of each). Chosen on the dev case checker-3 (5, 7, 9: ΔE00 p95 3.93, 2.90, 2.86 with
+#: a vote radius of 4; RESULTS_textures.md, "Junctions of three colours").
+JUNCTION_COLOUR_RADIUS = 7
+#: Half side (classical texels, Chebyshev) of the box of classical texels whose labels start a junction fit.
+#: Chosen on checker-3 (4, 5, 6: p95 2.90, 2.56, 2.48 with JUNCTION_COLOUR_RADIUS = 7 and a start grid of ±3).
+JUNCTION_VOTE_RADIUS = 5
 #: Sub-points per side per classical texel at which a texel's coverage is averaged.
 _SUBPOINTS = 4
 #: Boundary texels fitted at once (memory: chunk × pixels × box texels floats).
@@ -138,7 +165,10 @@ class EdgeResult:
     width_median : float
         Median fitted ramp width of the accepted texels (classical texels).
     accepted : array of shape (H, W), bool
-        The accepted boundary texels (classical grid).
+        The accepted boundary texels (classical grid), with an edge or a junction.
+    junction_fitted, junction_accepted : int
+        Boundary texels with three or more colours around them given a junction fit, and those where the junction
+        was used (counted in ``accepted_texels`` too).
     seconds : float
     """
 
@@ -161,12 +191,15 @@ class EdgeResult:
     seconds: float = 0.0
     #: The texture the edges were reconstructed on (the classical or the refined one, at the classical size).
     base_texture: object = None
+    junction_fitted: int = 0
+    junction_accepted: int = 0
 
     def summary(self):
         """A dict for params.json's diagnostics and the report."""
         return {"factor": int(self.factor), "written_factor": int(self.written_factor), "written_as": self.written_as,
                 "boundary_texels": int(self.boundary_texels),
                 "fitted_texels": int(self.fitted_texels), "accepted_texels": int(self.accepted_texels),
+                "junction_fitted": int(self.junction_fitted), "junction_accepted": int(self.junction_accepted),
                 "strip_texels": int(self.strip_texels),
                 "chi2": {k: float(v) for k, v in self.chi2.items()},
                 "width_median_texels": None if not np.isfinite(self.width_median) else float(self.width_median),
@@ -197,6 +230,21 @@ def edge_coverage(q, theta, d, w):
         total += s[:, :, k]
     total /= s.shape[2]
     return total
+
+
+def junction_coverage(q, theta1, d1, theta2, d2, w):
+    """Coverages of the four quadrants of two crossing ramps: q (T, S, 2) texel coordinates relative to the edge's
+    texel, θ₁, d₁, θ₂, d₂, w arrays (B,) → (B, T, 4) in 0..1, summing to 1; quadrant 2 a + b is the side a of line
+    1 (a = 1: φ₁ = 1) and b of line 2, with φ as in :func:`edge_coverage`: the products φ₁ φ₂, φ₁ (1 − φ₂), …
+    averaged over the sub-points."""
+    def ramp(theta, d):
+        s = (q[None, :, :, 0] * np.cos(theta)[:, None, None] + q[None, :, :, 1] * np.sin(theta)[:, None, None]
+             - d[:, None, None])
+        return np.clip(0.5 + s / w[:, None, None], 0.0, 1.0)
+
+    a, b = ramp(theta1, d1), ramp(theta2, d2)
+    return np.stack([((1 - a) * (1 - b)).mean(axis=2), ((1 - a) * b).mean(axis=2), (a * (1 - b)).mean(axis=2),
+                     (a * b).mean(axis=2)], axis=-1)
 
 
 def strip_coverage(q, theta, d, h, w):
@@ -408,10 +456,10 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
     own = (np.abs(q_cen[:, 0]) < 0.5) & (np.abs(q_cen[:, 1]) < 0.5)                # b's own fine texels
 
     cand = np.argwhere(boundary) if tree is not None else np.zeros((0, 2), int)
-    fitted = strips = 0
+    fitted = strips = junction_fitted = junction_accepted = 0
     for start in range(0, len(cand), _CHUNK):
         chunk = cand[start:start + _CHUNK]
-        jobs, strip_jobs = [], []
+        jobs, strip_jobs, jjobs = [], [], []
         for by, bx in chunk:
             y0, y1 = max(by - COLOUR_RADIUS, 0), min(by + COLOUR_RADIUS + 1, H)
             x0, x1 = max(bx - COLOUR_RADIUS, 0), min(bx + COLOUR_RADIUS + 1, W)
@@ -422,6 +470,12 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
                 continue
             l1 = order[0]
             sel1 = win == l1
+            jy0, jy1 = max(by - JUNCTION_COLOUR_RADIUS, 0), min(by + JUNCTION_COLOUR_RADIUS + 1, H)
+            jx0, jx1 = max(bx - JUNCTION_COLOUR_RADIUS, 0), min(bx + JUNCTION_COLOUR_RADIUS + 1, W)
+            jwin = lab[jy0:jy1, jx0:jx1]
+            jcounts = np.bincount(jwin[jwin >= 0].ravel(), minlength=len(centres))
+            labels = [int(l) for l in np.argsort(jcounts)[::-1][:JUNCTION_MAX_COLOURS]
+                      if jcounts[l] >= MIN_COLOUR_TEXELS]
             C1 = np.median(tx[y0:y1, x0:x1][sel1], axis=0)
             S1 = np.median(values0[y0:y1, x0:x1][sel1], axis=0)
             edge_colour = len(order) >= 2 and counts[order[1]] >= MIN_COLOUR_TEXELS
@@ -449,6 +503,11 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
                 C2 = np.median(tx[y0:y1, x0:x1][sel2], axis=0)
                 S2 = np.median(values0[y0:y1, x0:x1][sel2], axis=0)
                 jobs.append((by, bx, pix, Fb, C1, C2, S1, S2, box_x))
+                if JUNCTIONS and len(labels) >= 3:
+                    # step 3c: the colours of a junction, and the classical texels' nearest colour around b (to start)
+                    Cs = np.stack([np.median(tx[jy0:jy1, jx0:jx1][jwin == l], axis=0) for l in labels])
+                    Ss = np.stack([np.median(values0[jy0:jy1, jx0:jx1][jwin == l], axis=0) for l in labels])
+                    jjobs.append((len(jobs) - 1, Cs, Ss, _nearest_colour_votes(tx, valid, Cs, by, bx)))
             if thin_colour:
                 sel3 = lab_all[y0:y1, x0:x1] == l3
                 C3 = np.median(tx[y0:y1, x0:x1][sel3], axis=0)
@@ -462,25 +521,28 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
             if not todo:
                 continue
             res = _fit_chunk(todo, x_pix, v_pix, q_sub, q_cen, strip=kind == "strip")
-            for job, (theta, d, w, chi_e, chi_c, hw) in zip(todo, res):
-                score = chi_e + (2.0 if kind == "strip" else 0.0)
+            for job, r in zip(todo, res):
+                score = r[3] + (2.0 if kind == "strip" else 0.0)
                 key = (job[0], job[1])
                 if key not in best or score < best[key][0]:
-                    best[key] = (score, job, (theta, d, w, chi_e, chi_c, hw), kind)
+                    best[key] = (score, job, r, kind)
+        jres = {}
+        if jjobs:
+            junction_fitted += len(jjobs)
+            for (i, Cs, Ss, _), r in zip(jjobs, _fit_junction_chunk(jobs, jjobs, x_pix, v_pix, q_sub)):
+                jres[(jobs[i][0], jobs[i][1])] = (Ss,) + r
         fitted += len(best)
-        for _, (by, bx, pix, Fb, C1, C2, S1, S2, box_x), (theta, d, w, chi_e, chi_c, hw), kind in best.values():
-            if not (chi_e < ACCEPT_RATIO * chi_c and w < MAX_WIDTH * 0.999):
+        for _, (by, bx, pix, Fb, C1, C2, S1, S2, box_x), model, kind in best.values():
+            chosen = _decide(S1, S2, model, kind, jres.get((by, bx)), q_sub[own])
+            if chosen is None:
                 continue
+            kind, block, chi, w = chosen
             accepted[by, bx] = True
-            strips += kind == "strip"
+            chi_cl_sum += model[4]
+            chi_e_sum += chi
             widths.append(w)
-            chi_cl_sum += chi_c
-            chi_e_sum += chi_e
-            if kind == "strip":
-                cov = strip_coverage(q_sub[own], np.array([theta]), np.array([d]), np.array([hw]), np.array([w]))[0]
-            else:
-                cov = edge_coverage(q_sub[own], np.array([theta]), np.array([d]), np.array([w]))[0]
-            block = S1[None, :] + cov[:, None] * (S2 - S1)[None, :]
+            strips += kind == "strip"
+            junction_accepted += kind == "junction"
             if keep_size:                              # the fine texels' area average: the texel's coverage
                 out_values[by, bx] = block.mean(axis=0)
                 if keep_size == "lsq":                 # replaced by the least-squares values below
@@ -503,7 +565,8 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
                       accepted_texels=int(accepted.sum()), strip_texels=int(strips),
                       chi2={"classical": chi_cl_sum, "edge": chi_e_sum},
                       width_median=float(np.median(widths)) if widths else math.nan, accepted=accepted, factor=f,
-                      written_factor=written, written_as=keep_size or "fine", seconds=time.perf_counter() - t_start)
+                      written_factor=written, written_as=keep_size or "fine", junction_fitted=int(junction_fitted),
+                      junction_accepted=int(junction_accepted), seconds=time.perf_counter() - t_start)
 
 
 def apply_edge_reconstruction(result, captures, camera, *, progress=None, **options):
@@ -745,3 +808,151 @@ def _fit_chunk(jobs, x_pix, v_pix, q_sub, q_cen, *, strip=False):
     w_col = 3 if strip else 2
     return [(float(p[i, 0]), float(p[i, 1]), float(math.exp(p[i, w_col])), float(chi_e[i]), float(chi_c[i]),
              float(math.exp(p[i, 2])) if strip else math.nan) for i in range(nb)]
+
+
+def _nearest_colour_votes(tx, valid, Cs, by, bx):
+    """The nearest of the colours ``Cs`` (L, K) (in log band values) of each classical texel of the
+    (2V + 1)² box around (by, bx), V = :data:`JUNCTION_VOTE_RADIUS`, flattened row by row; −1 where a texel is
+    outside the texture or not valid (``tx`` (H, W, K) band values, ``valid`` (H, W))."""
+    H, W = valid.shape
+    V = JUNCTION_VOTE_RADIUS
+    ys, xs = np.mgrid[by - V:by + V + 1, bx - V:bx + V + 1]
+    inside = (ys >= 0) & (ys < H) & (xs >= 0) & (xs < W)
+    ysc, xsc = np.clip(ys, 0, H - 1), np.clip(xs, 0, W - 1)
+    ok = inside & valid[ysc, xsc]
+    lt = np.log(np.maximum(tx[ysc, xsc], 1e-300))
+    d2 = np.sum((lt[:, :, None, :] - np.log(np.maximum(Cs, 1e-300))[None, None]) ** 2, axis=-1)
+    return np.where(ok, np.argmin(d2, axis=-1), -1).ravel()
+
+
+def _decide(S1, S2, model, kind, junction, q_own):
+    """Step 4 for one boundary texel: ("edge", "strip" or "junction", its own fine texels' values (n_own, C), χ²,
+    w), or None to keep the classical texels.
+
+    ``model`` is :func:`_fit_chunk`'s (θ, d, w, χ²_model, χ²_classical, h) for the better of the texel's edge and
+    strip (``kind``; for a strip S2 is the strip's colour); ``junction`` None or (S (L, C),
+    :func:`_fit_junction_chunk`'s result). The edge or strip is used when χ²_model < ACCEPT_RATIO · χ²_classical and
+    w < MAX_WIDTH; the junction when it passes the same test and beats the edge or strip by the Bayesian
+    information criterion (χ²_junction + (5 − k) ln N < χ²_model, k = 3 parameters for an edge, 4 for a strip, N
+    the fitted values), whether or not that model itself passed. ``q_own`` (n_own, S, 2): the texel's fine
+    texels' sub-points (:func:`edge_coverage`)."""
+    theta, d, w, chi_e, chi_c, hw = model
+    if junction is not None:
+        Ss, t1, d1, t2, d2, wj, chi_j, sigma, n_values = junction
+        extra = 5 - (4 if kind == "strip" else 3)
+        if (chi_j < ACCEPT_RATIO * chi_c and wj < MAX_WIDTH * 0.999
+                and chi_j + extra * math.log(max(n_values, 2.0)) < chi_e):
+            cov = junction_coverage(q_own, *(np.array([v]) for v in (t1, d1, t2, d2, wj)))[0]
+            return "junction", cov @ np.asarray(Ss)[sigma], chi_j, wj
+    if chi_e < ACCEPT_RATIO * chi_c and w < MAX_WIDTH * 0.999:
+        if kind == "strip":
+            cov = strip_coverage(q_own, np.array([theta]), np.array([d]), np.array([hw]), np.array([w]))[0]
+        else:
+            cov = edge_coverage(q_own, np.array([theta]), np.array([d]), np.array([w]))[0]
+        return kind, S1[None, :] + cov[:, None] * (S2 - S1)[None, :], chi_e, w
+    return None
+
+
+def _junction_candidates():
+    """Starting geometries of the junction fit: (θ₁, d₁, θ₂, d₂) rows — θ₁ every 30°, the second line 60°, 90° or
+    120° from it, each line's offset on a 1-texel grid within ±4 texels (the vote box's half side is 5)."""
+    rows = []
+    for t1 in np.radians(np.arange(0, 180, 30)):
+        for dt in np.radians((60.0, 90.0, 120.0)):
+            for d1 in np.arange(-4.0, 4.01, 1.0):
+                for d2 in np.arange(-4.0, 4.01, 1.0):
+                    rows.append((t1, d1, t1 + dt, d2))
+    return np.array(rows)
+
+
+def _fit_junction_chunk(jobs, jjobs, x_pix, v_pix, q_sub):
+    """Step 3b: two crossing ramps (θ₁, d₁, θ₂, d₂, w) with a colour per quadrant, per junction job, fitted to the
+    pixels' body values in all bands (noise-weighted). The quadrants' colours and the start come from the
+    classical texels' nearest colours around the texel (the candidate of :func:`_junction_candidates` whose
+    quadrants hold the fewest texels of another colour than their majority); Levenberg–Marquardt then fits the
+    geometry with those colours held. Returns (θ₁, d₁, θ₂, d₂, w, χ², quadrant colours (4,), values) per job;
+    where the quadrants' colours are fewer than three (a two-colour boundary) the start is returned unfitted, with
+    χ² = +inf."""
+    nb = len(jjobs)
+    T = q_sub.shape[0]
+    K = x_pix.shape[1]
+    Lmax = max(len(Cs) for _, Cs, _, _ in jjobs)
+    # the start: label votes of the classical texels around b, for every candidate geometry at once
+    cands = _junction_candidates()
+    V = JUNCTION_VOTE_RADIUS
+    gy, gx = np.mgrid[-V:V + 1, -V:V + 1]
+    pts = np.stack([gx.ravel(), gy.ravel()], axis=1).astype(float)
+    side1 = (pts[None, :, 0] * np.cos(cands[:, 0:1]) + pts[None, :, 1] * np.sin(cands[:, 0:1]) - cands[:, 1:2]) > 0
+    side2 = (pts[None, :, 0] * np.cos(cands[:, 2:3]) + pts[None, :, 1] * np.sin(cands[:, 2:3]) - cands[:, 3:4]) > 0
+    quad = 2 * side1.astype(int) + side2.astype(int)                                  # (N, Tv)
+    M = np.concatenate([(quad == k) for k in range(4)], axis=0).astype(float)          # (4N, Tv)
+    onehot = np.zeros((pts.shape[0], nb, Lmax))
+    for j, (_, _, _, vote) in enumerate(jjobs):
+        okv = vote >= 0
+        onehot[np.flatnonzero(okv), j, vote[okv]] = 1.0
+    counts = (M @ onehot.reshape(pts.shape[0], -1)).reshape(4, len(cands), nb, Lmax)
+    score = counts.max(axis=-1).sum(axis=0)                                           # (N, nb)
+    best = np.argmax(score, axis=0)
+    sigma = np.argmax(counts[:, best, np.arange(nb), :], axis=-1).T                    # (nb, 4)
+    p0 = np.concatenate([cands[best], np.full((nb, 1), math.log(0.5))], axis=1)
+    few = np.array([len(np.unique(sg)) < 3 for sg in sigma])
+    out = [(*(float(v) for v in p0[j, :4]), 0.5, math.inf, sigma[j].copy(), 0.0) for j in range(nb)]
+    keep = np.flatnonzero(~few)                     # fewer than three colours: a two-colour boundary, not fitted
+    if keep.size == 0:
+        return out
+    p = p0[keep]
+    sigma_k = sigma[keep]
+    jj = [jjobs[j] for j in keep]
+    nb = len(jj)
+    P = max(len(jobs[i][2]) for i, *_ in jj)
+
+    Fm = np.zeros((nb, P, T))
+    x = np.zeros((nb, P, K))
+    wgt = np.zeros((nb, P, K))
+    Cq = np.zeros((nb, 4, K))
+    nval = np.zeros(nb)
+    for j, (i, Cs, _, _) in enumerate(jj):
+        pix, Fb = jobs[i][2], jobs[i][3]
+        n = len(pix)
+        rs = np.maximum(Fb.sum(axis=1, keepdims=True), 1e-12)
+        Fm[j, :n] = Fb / rs
+        x[j, :n] = x_pix[pix]
+        wgt[j, :n] = 1.0 / v_pix[pix]
+        Cq[j] = Cs[np.minimum(sigma_k[j], len(Cs) - 1)]
+        nval[j] = n * K
+
+    def predict(q):
+        c = junction_coverage(q_sub, q[:, 0], q[:, 1], q[:, 2], q[:, 3], np.exp(q[:, 4]))   # (nb, T, 4)
+        return np.matmul(np.matmul(Fm, c), Cq)                                            # (nb, P, K)
+
+    def chi2(pred):
+        return np.sum(wgt * (x - pred) ** 2, axis=(1, 2))
+
+    lo = np.array([-np.inf, -5.0, -np.inf, -5.0, math.log(MIN_WIDTH)])
+    hi = np.array([np.inf, 5.0, np.inf, 5.0, math.log(MAX_WIDTH)])
+    lam = np.full(nb, 1e-2)
+    pred0 = predict(p)
+    cur = chi2(pred0)
+    eps = 1e-3
+    sw = np.sqrt(wgt)
+    for _ in range(LM_ITERATIONS):
+        J = np.zeros((nb, P * K, 5))
+        for k in range(5):
+            q = p.copy()
+            q[:, k] += eps
+            J[:, :, k] = ((predict(q) - pred0) * sw).reshape(nb, -1) / eps
+        r = ((x - pred0) * sw).reshape(nb, -1)
+        JtJ = np.einsum("bpi,bpj->bij", J, J)
+        Jtr = np.einsum("bpi,bp->bi", J, r)
+        step = np.linalg.solve(JtJ + lam[:, None, None] * (np.einsum("bii->bi", JtJ)[:, :, None] * np.eye(5)
+                                                            + 1e-9 * np.eye(5)), Jtr[:, :, None])[:, :, 0]
+        new = np.clip(p + step, lo, hi)
+        pred_new = predict(new)
+        l_new = chi2(pred_new)
+        ok = l_new < cur
+        p[ok], cur[ok], pred0[ok] = new[ok], l_new[ok], pred_new[ok]
+        lam = np.where(ok, lam * 0.3, lam * 10.0)
+    for j, k in enumerate(keep):
+        out[k] = (float(p[j, 0]), float(p[j, 1]), float(p[j, 2]), float(p[j, 3]), float(math.exp(p[j, 4])),
+                  float(cur[j]), sigma[k].copy(), float(nval[j]))
+    return out

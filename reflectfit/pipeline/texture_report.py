@@ -225,6 +225,8 @@ def _report_md(result, quality, de_stats, files):
                   f"{e['accepted_texels']} of {e['boundary_texels']} boundary texels of the classical texture hold a "
                   f"reconstructed sharp edge (fitted: {e['fitted_texels']}; "
                   + (f"{e['strip_texels']} of them a thin strip of a third colour; " if e.get("strip_texels") else "")
+                  + (f"{e['junction_accepted']} a junction of three or more colours, of {e['junction_fitted']} "
+                     "fitted; " if e.get("junction_fitted") else "")
                   + "median ramp width "
                   + ("—" if e["width_median_texels"] is None else f"{e['width_median_texels']:.2f}")
                   + " classical texels); "
