@@ -336,10 +336,14 @@ def main():
     global NOISE_LEVELS
     if args.noise_free:
         NOISE_LEVELS = (0.0,)
+    names = [c.strip() for c in args.cameras.split(",") if c.strip()]
     try:
-        cams = cameras([c.strip() for c in args.cameras.split(",") if c.strip()])
+        cams = cameras(names)
     except InputError as exc:
         sys.exit(f"bench_generalisation: {exc}")
+    if not cams or len(cams) != len(names):
+        sys.exit("bench_generalisation: --cameras needs at least one camera, and distinct names (a CSV is named by "
+                 "its file's stem)")
     t0 = time.perf_counter()
     if args.workers > 1:
         from multiprocessing import Pool

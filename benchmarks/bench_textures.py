@@ -12,7 +12,8 @@ seed and spp, so common Monte Carlo noise cancels), the estimate's wall-clock ti
 the development runs); "held-out" cases use patterns/colours that were not looked at while choosing them; "fresh"
 cases (a checkerboard, thin lines, a gradient over the whole object, saturated CIE TCS / NIST CQS colours meeting at
 the highlight, a painted cylinder) were added on 2026-12-17, after the method was fixed, and run once
-(RESULTS_textures.md, "Fresh cases").
+(RESULTS_textures.md, "Fresh cases"); all but three-saturated have shaped the method since and are "dev" now
+(the commands in RESULTS_textures.md that say ``--set fresh --cases NAME`` were run while they were fresh).
 
     python benchmarks/bench_textures.py [--quick] [--classical] [--materials] [--refine] [--cases a,b] [--set S]
                                         [--texture-size W H [--edge-variants]] [--command-path] [--raster-truth]
@@ -71,13 +72,15 @@ CASES = [
     ("disc-sharp", "disc", ["cyan", "magenta"], 0.0, "held-out"),
     ("stripes-sharp", "stripes", ["light skin", "blue", "orange yellow", "purple"], 0.0, "held-out"),
     ("four-smooth-2", "four", ["green", "red", "blue flower", "neutral 6.5 (.44 D)"], 0.03, "held-out"),
-    # added after the method was fixed (2026-12-17), run once each: patterns and colours nobody had looked at
-    ("checker-3", "checker", ["magenta", "yellow green", "neutral 8 (.23 D)"], 0.0, "fresh"),
-    ("lines-thin", "lines", ["white 9.5 (.05 D)", "purplish blue"], 0.0, "fresh"),
-    ("gradient-v", "gradient", ["blue sky", "orange"], 0.0, "fresh"),   # shaped step 6 since: no longer fresh
+    # added after the method was fixed (2026-12-17) as the set "fresh", run once each: patterns and colours nobody
+    # had looked at. Four of them have shaped the method since and are dev cases now: checker-3 and lines-thin (the
+    # level fit of the highlight, the strips, the junction radii), gradient-v (the denoising of step 6),
+    # cylinder-checker (the fill of unseen texels was measured on it twice).
+    ("checker-3", "checker", ["magenta", "yellow green", "neutral 8 (.23 D)"], 0.0, "dev"),
+    ("lines-thin", "lines", ["white 9.5 (.05 D)", "purplish blue"], 0.0, "dev"),
+    ("gradient-v", "gradient", ["blue sky", "orange"], 0.0, "dev"),
     ("three-saturated", "three", ["VS15", "VS8", "TCS12"], 0.0, "fresh"),
-    # cylinder-checker: the fill of unseen texels (texture_fill) was measured on it twice: no longer fresh
-    ("cylinder-checker", "checker", ["red", "cyan", "neutral 5 (.70 D)"], 0.0, "fresh", "painted_cylinder.xml"),
+    ("cylinder-checker", "checker", ["red", "cyan", "neutral 5 (.70 D)"], 0.0, "dev", "painted_cylinder.xml"),
 ]
 
 

@@ -2,6 +2,7 @@
 (write → plugin → render equals a per-texel evaluation in numpy), derivatives, and bad files."""
 
 import math
+import time
 
 import drjit as dr
 import mitsuba as mi
@@ -246,15 +247,16 @@ def test_new_texture_values_reuse_the_render_kernel(tmp_path, rng):
     values = np.array(params[key], dtype=np.float32)
     with dr.scoped_set_flag(dr.JitFlag.KernelHistory, True):
         # scales never used before (a kernel of an earlier run's mean would be found in the disk cache)
-        for scale in np.random.default_rng().uniform(0.3, 0.9, 2):
+        seed = time.time_ns() % 2 ** 32                                  # printed on failure, to reproduce it
+        for scale in np.random.default_rng(seed).uniform(0.3, 0.9, 2):
             dr.kernel_history_clear()
             params[key] = mi.TensorXf(values * scale)
             params.update()
             dr.eval(mi.render(scene, integrator=path, seed=1))
             renders = [k for k in dr.kernel_history() if k.get("type") == dr.KernelType.JIT
                        and k.get("operation_count", 0) > 200]           # the render, not small update kernels
-            assert renders, "no render kernel launched"
-            assert all(k["cache_hit"] for k in renders), [k["operation_count"] for k in renders]
+            assert renders, f"no render kernel launched (seed {seed})"
+            assert all(k["cache_hit"] for k in renders), (seed, [k["operation_count"] for k in renders])
 
 
 def test_texture_file_reused_while_unchanged_and_mean_on_the_device(tmp_path, rng):

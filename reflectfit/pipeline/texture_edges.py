@@ -128,7 +128,7 @@ BOUNDARY_DILATE = 1
 SEEN_MIN = 0.5
 #: Levenberg–Marquardt iterations of the edge fit.
 LM_ITERATIONS = 10
-#: Whether boundary texels with three or more colours around them also get a junction fit (step 3b).
+#: Whether boundary texels with three or more colours around them also get a junction fit (step 3c).
 JUNCTIONS = True
 #: Most colours of a junction (two crossing lines: four quadrants).
 JUNCTION_MAX_COLOURS = 4
@@ -528,9 +528,9 @@ def reconstruct_edges(estimate, captures, camera, *, factor=None, keep_size=Fals
                     best[key] = (score, job, r, kind)
         jres = {}
         if jjobs:
-            junction_fitted += len(jjobs)
             for (i, Cs, Ss, _), r in zip(jjobs, _fit_junction_chunk(jobs, jjobs, x_pix, v_pix, q_sub)):
                 jres[(jobs[i][0], jobs[i][1])] = (Ss,) + r
+                junction_fitted += math.isfinite(r[5])      # not where the start found fewer than three colours
         fitted += len(best)
         for _, (by, bx, pix, Fb, C1, C2, S1, S2, box_x), model, kind in best.values():
             chosen = _decide(S1, S2, model, kind, jres.get((by, bx)), q_sub[own])
@@ -866,7 +866,7 @@ def _junction_candidates():
 
 
 def _fit_junction_chunk(jobs, jjobs, x_pix, v_pix, q_sub):
-    """Step 3b: two crossing ramps (θ₁, d₁, θ₂, d₂, w) with a colour per quadrant, per junction job, fitted to the
+    """Step 3c: two crossing ramps (θ₁, d₁, θ₂, d₂, w) with a colour per quadrant, per junction job, fitted to the
     pixels' body values in all bands (noise-weighted). The quadrants' colours and the start come from the
     classical texels' nearest colours around the texel (the candidate of :func:`_junction_candidates` whose
     quadrants hold the fewest texels of another colour than their majority); Levenberg–Marquardt then fits the

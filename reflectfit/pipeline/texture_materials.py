@@ -337,7 +337,8 @@ class TextureMaterials:
     band_values : array of shape (M, K)
         Their body band values X_m (the units of ``TextureEstimate.texel_x``).
     weights : array of shape (H, W, M)
-        Each texel's mixing weights (≥ 0, summing to 1; unseen texels: the nearest seen texel's).
+        Each texel's mixing weights (≥ 0, summing to 1; unseen texels: filled by the estimate's fill rule,
+        :mod:`.texture_fill`).
     seen : array of shape (H, W) of bool
         The texels with a measured colour (the free texture's ``seen`` > 0).
     free_texture : ReflectanceTexture

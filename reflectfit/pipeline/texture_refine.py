@@ -29,7 +29,7 @@ bands — no more coordinates of a texel are seen by the data; and the component
 spectra. c = 0 is the classical texture. Only texels on or next to a colour boundary of the classical texture
 (:func:`boundary_texels`) and seen at least :data:`SEEN_MIN` are optimised — the classical denoising has already
 given a region's inner texels the region's colour, more precise than their own pixels — and unseen texels are
-filled again afterwards from the nearest seen texel (the rule of :mod:`.texture`). The optimiser works in
+filled again afterwards by the estimate's fill rule (:mod:`.texture_fill`). The optimiser works in
 whitened coordinates z, c_t = L_t z_t (:class:`_Coefficients`), in which one unit changes the texel's band
 values by one standard deviation of their classical noise. Only the N optimised texels have coordinates (J·N),
 L (J² arrays of N) and values computed at each step (N·C, written into a copy of the fixed texture); the texture

@@ -153,36 +153,39 @@ def _uniform_grid(wavelengths, values):
     return grid, out.reshape(values.shape[:2] + (grid.size,))
 
 
-#: The last texture file the plugin read: ((path, inode, size, mtime ns), wavelengths, values on the uniform grid).
+#: The last texture file the plugin read: ((path, inode, size, mtime ns, ctime ns), wavelengths, values on the
+#: uniform grid).
 _LAST_READ = [None]
 
 
 def _read_for_plugin(path):
     """(wavelengths, values) of a reflectance texture file on the plugin's uniform wavelength grid. The last file
-    read is kept (one entry, read-only arrays) and reused while it is unchanged on disk (same inode, size and
-    modification time): ``estimate`` loads the scene of the same fitted texture several times for its output
+    read is kept (one entry, read-only arrays) and reused while it is unchanged on disk (same inode, size,
+    modification and status-change times): ``estimate`` loads the scene of the same fitted texture several times for its output
     renders, and decoding a large multi-channel EXR costs about a second each time."""
     last = _LAST_READ[0]
-    if last is not None and last[0] == _file_key(path):
+    key = _file_key(path)                      # taken before reading: a file replaced meanwhile is not kept
+    if last is not None and last[0] == key:
         return last[1], last[2]
     wavelengths, values, _ = read_reflectance_texture(path)
-    return _remember(path, *_uniform_grid(wavelengths, values))
+    return _remember(path, *_uniform_grid(wavelengths, values), key=key)
 
 
 def _file_key(path):
     import os
 
     st = os.stat(path)
-    return (os.path.realpath(path), st.st_ino, st.st_size, st.st_mtime_ns)
+    return (os.path.realpath(path), st.st_ino, st.st_size, st.st_mtime_ns, st.st_ctime_ns)
 
 
-def _remember(path, wavelengths, values):
-    """Keep (wavelengths, values) as the plugin's last read of ``path`` (read-only copies); returns them."""
+def _remember(path, wavelengths, values, key=None):
+    """Keep (wavelengths, values) as the plugin's last read of ``path`` (read-only copies) under ``key`` (its
+    :func:`_file_key` when it was read; now when None, e.g. just written); returns them."""
     wavelengths = np.array(wavelengths, float)
     values = np.array(values, np.float32, order="C")
     wavelengths.setflags(write=False)
     values.setflags(write=False)
-    _LAST_READ[0] = (_file_key(path), wavelengths, values)
+    _LAST_READ[0] = (_file_key(path) if key is None else key, wavelengths, values)
     return wavelengths, values
 
 
