@@ -11,7 +11,8 @@ of truth and estimate under CIE A in the capture view, and the same for a unifor
 "uniform object of the same colour" the issue compares E with; the command decides uniform or textured itself).
 
 Printed: γ, E's spectral angle and white-point ΔE00 (textured and uniform), per-texel body colour ΔE00 under D65
-(one global scale; texels fully seen, and those inside one colour region of the truth raster), the relative RMSE
+(one global scale; against the truth as rendered; texels fully seen and inside one colour region of the truth
+raster, then all fully seen texels), the relative RMSE
 over the object of the render under A, and the command's wall-clock time.
 
     PYTHONPATH=. python benchmarks/look_printed_sphere.py [--out DIR]
@@ -34,7 +35,11 @@ from reflectfit.params import ModelParams, read_params, write_params  # noqa: E4
 from reflectfit.sensors.exr import read_bands  # noqa: E402
 from reflectfit.spectra import GRID_NM, Spectrum  # noqa: E402
 from reflectfit.spectral import common as sc  # noqa: E402
-from reflectfit.textures import ReflectanceTexture, reflectance_delta_e00  # noqa: E402
+from reflectfit.painted import raster_truth_function, texel_delta_e00  # noqa: E402
+from reflectfit.textures import ReflectanceTexture  # noqa: E402
+
+sys.path.insert(0, str(REPO / "benchmarks"))
+from bench_textures import _rel_rmse  # noqa: E402
 
 SCENE = REPO / "scenes" / "painted_sphere.xml"
 WL = np.arange(380.0, 781.0, 10.0)
@@ -99,36 +104,36 @@ def _spec(p):
 
 
 def _texel_scores(truth, fit_dir):
+    """Per-texel ΔE00 under D65 (:func:`reflectfit.painted.texel_delta_e00`, one global scale over the texels
+    scored) against the truth as rendered (:func:`reflectfit.painted.raster_truth_function`): median and 95th
+    percentile over the fully seen texels inside one region of the truth raster, then over all fully seen texels."""
     from scipy.ndimage import maximum_filter, minimum_filter
 
+    fn = raster_truth_function(truth)
     if not (fit_dir / "reflectance.exr").exists():             # found uniform: its one S(λ) against the truth's
         S = read_params(fit_dir / "params.json").reflectance(WL)
-        T = truth.values[0, 0].astype(float)
-        de = float(reflectance_delta_e00((S * (T @ S) / (S @ S))[None], T[None], WL)[0])
-        return de, de, de, de
+        est = ReflectanceTexture(WL, np.broadcast_to(S, (1, 1, WL.size)).copy(), np.ones((1, 1)))
+        de, _ = texel_delta_e00(est, fn, np.ones((1, 1), bool))
+        return (float(de[0]),) * 4
     est = ReflectanceTexture.read(fit_dir / "reflectance.exr")
-    H, W = est.height, est.width
-    iv = ((np.arange(H) + 0.5) / H * truth.height).astype(int)
-    iu = ((np.arange(W) + 0.5) / W * truth.width).astype(int)
-    tv = truth.values.astype(float)
-    key = tv[..., tv.shape[-1] // 2]
-    uniform = (maximum_filter(key, size=5) - minimum_filter(key, size=5)) < 1e-6   # inside one region
-    T, inside = tv[iv][:, iu], uniform[iv][:, iu]
-    ev = np.apply_along_axis(lambda x: np.interp(WL, est.wavelengths_nm, x), -1, est.values.astype(float))
+    key = np.asarray(truth.values[..., truth.values.shape[-1] // 2], float)
+    uniform = (maximum_filter(key, size=5, mode="wrap") - minimum_filter(key, size=5, mode="wrap")) < 1e-6
+    iv = ((np.arange(est.height) + 0.5) / est.height * truth.height).astype(int)
+    iu = ((np.arange(est.width) + 0.5) / est.width * truth.width).astype(int)
     seen = est.seen >= 0.99
-    m = seen & inside
-    k = np.sum(T[m] * ev[m]) / np.sum(ev[m] ** 2)
-    de = reflectance_delta_e00(ev[seen] * k, T[seen], WL)
-    de_in = reflectance_delta_e00(ev[m] * k, T[m], WL)
-    return np.median(de_in), np.percentile(de_in, 95), np.median(de), np.percentile(de, 95)
+    out = []
+    for mask in (seen & uniform[iv][:, iu], seen):
+        de, _ = texel_delta_e00(est, fn, mask)
+        out += [float(np.median(de)), float(np.percentile(de, 95))]
+    return tuple(out)
 
 
 def _object_rmse(a_path, b_path, names):
+    """Relative RMSE of render b against render a over the object's pixels (:func:`bench_textures._rel_rmse`)."""
     a, b = np.asarray(read_bands(a_path, names)), np.asarray(read_bands(b_path, names))
     if a.shape[0] == len(names):
         a, b = np.moveaxis(a, 0, -1), np.moveaxis(b, 0, -1)
-    m = a[..., 3] > 0.05 * a[..., 3].max()
-    return float(np.linalg.norm((b - a)[m]) / np.linalg.norm(a[m]))
+    return _rel_rmse(b, a, a[..., 3] > 0.05 * a[..., 3].max())
 
 
 def main():

@@ -218,13 +218,7 @@ def default_factor(width, height):
 def edge_coverage(q, theta, d, w):
     """Mean of φ(n·q − d) over sub-points: q (T, S, 2) texel coordinates relative to the edge's texel, θ, d, w
     arrays (B,) → coverage (B, T) in 0..1 (φ(s) = clip(½ + s/w, 0, 1), n = (cos θ, sin θ))."""
-    n0, n1 = np.cos(theta), np.sin(theta)
-    s = q[None, :, :, 0] * n0[:, None, None]                   # in place: the same operations, fewer temporaries
-    s += q[None, :, :, 1] * n1[:, None, None]
-    s -= d[:, None, None]
-    s /= w[:, None, None]
-    s += 0.5
-    np.clip(s, 0.0, 1.0, out=s)
+    s = _ramp(q, theta, d, w)
     total = s[:, :, 0].copy()                                  # the mean over the sub-points, summed in order
     for k in range(1, s.shape[2]):
         total += s[:, :, k]
@@ -232,17 +226,23 @@ def edge_coverage(q, theta, d, w):
     return total
 
 
+def _ramp(q, theta, d, w):
+    """φ(n·q − d) at every sub-point: q (T, S, 2), θ, d, w arrays (B,) → (B, T, S) in 0..1 (the one ramp of the
+    edge, the junction's two lines and, through its own closed-form layout, the strip)."""
+    s = q[None, :, :, 0] * np.cos(theta)[:, None, None]        # in place: the same operations, fewer temporaries
+    s += q[None, :, :, 1] * np.sin(theta)[:, None, None]
+    s -= d[:, None, None]
+    s /= w[:, None, None]
+    s += 0.5
+    return np.clip(s, 0.0, 1.0, out=s)
+
+
 def junction_coverage(q, theta1, d1, theta2, d2, w):
     """Coverages of the four quadrants of two crossing ramps: q (T, S, 2) texel coordinates relative to the edge's
     texel, θ₁, d₁, θ₂, d₂, w arrays (B,) → (B, T, 4) in 0..1, summing to 1; quadrant 2 a + b is the side a of line
     1 (a = 1: φ₁ = 1) and b of line 2, with φ as in :func:`edge_coverage`: the products φ₁ φ₂, φ₁ (1 − φ₂), …
     averaged over the sub-points."""
-    def ramp(theta, d):
-        s = (q[None, :, :, 0] * np.cos(theta)[:, None, None] + q[None, :, :, 1] * np.sin(theta)[:, None, None]
-             - d[:, None, None])
-        return np.clip(0.5 + s / w[:, None, None], 0.0, 1.0)
-
-    a, b = ramp(theta1, d1), ramp(theta2, d2)
+    a, b = _ramp(q, theta1, d1, w), _ramp(q, theta2, d2, w)
     return np.stack([((1 - a) * (1 - b)).mean(axis=2), ((1 - a) * b).mean(axis=2), (a * (1 - b)).mean(axis=2),
                      (a * b).mean(axis=2)], axis=-1)
 
