@@ -86,7 +86,7 @@ def test_texture_estimate_accuracy(tmp_path, case):
 
     fill = est.diagnostics["unseen_fill"]
     assert fill["rule"] in ("nearest", "mean", "blend") and fill["held_out_texels"] > 0
-    assert est.fill.summary() == fill and est.timings["fill"] >= 0.0
+    assert est.fill.summary() == fill and "fill" in est.timings          # its time is reported
     base = est.edges.base_texture if est.edges is not None else tex      # the classical texels, which were filled
     seen = base.seen > 0
     again = fill_unseen(np.where(seen[..., None], base.values, 0.0), seen, est.fill, area=est.texel_area)

@@ -134,4 +134,5 @@ def correct_indirect(state, observed, scenes, refit, *, params_of, iterations=IN
         state = refit(state, corrected, it == int(iterations) - 1)
         log.append({"iteration": it + 1, "indirect_share": share, "gamma_before": float(params.gamma),
                     "gamma_after": float(params_of(state).gamma)})
-    return state, corrected, images, {"iterations": int(iterations), "spp": INDIRECT_SPP, "log": log}
+    return state, corrected, images, {"iterations": int(iterations), "spp": INDIRECT_SPP,
+                                      "spp_earlier_steps": _step_spp(None, last=False), "log": log}
