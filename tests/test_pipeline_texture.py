@@ -55,14 +55,19 @@ CASES = {
     "two-sharp": ("two", ["red", "blue sky"], 0.0),
     "four-smooth": ("four", ["orange", "purplish blue", "foliage", "yellow"], 0.05),
 }
+#: E bound (degrees of spectral angle, 400–700 nm) and whether the harmonic blend fit of y (step 6c,
+#: pipeline/texture_blend.py) is used. Measured 2026-12-17: two-sharp 2.31° (blend refused, χ² 30.6 per value);
+#: four-smooth 0.70° with the blend (χ² 3.6), 2.94° without it.
+E_BOUND_DEG = {"two-sharp": (3.0, False), "four-smooth": (1.5, True)}
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize("case", list(CASES))
 def test_texture_estimate_accuracy(tmp_path, case):
     """Two colours with a sharp boundary through the highlight; four colours with smooth boundaries meeting at
-    it: γ within 2 %, body colours per texel within the bounds above, E within 3° of
-    spectral angle (400–700 nm), and every texel not seen has seen = 0 and a filled, finite spectrum."""
+    it: γ within 2 %, body colours per texel within the bounds above, E within E_BOUND_DEG of spectral angle
+    (400–700 nm; the blend under four-smooth's highlight fitted as a harmonic mixture, the sharp boundary not),
+    and every texel not seen has seen = 0 and a filled, finite spectrum."""
     from reflectfit.pipeline.texture import estimate_texture
     from reflectfit.sensors import default_camera
     from reflectfit.spectra import GRID_NM
@@ -76,7 +81,9 @@ def test_texture_estimate_accuracy(tmp_path, case):
     assert np.median(de) <= 1.5 and np.percentile(de, 95) <= 3.0, (np.median(de), np.percentile(de, 95))
     vis = (GRID_NM >= 400) & (GRID_NM <= 700)
     a, b = est.params.illuminant(GRID_NM)[vis], truth.illuminant(GRID_NM)[vis]
-    assert np.degrees(np.arccos(a @ b / np.linalg.norm(a) / np.linalg.norm(b))) <= 3.0
+    bound, blend = E_BOUND_DEG[case]
+    assert np.degrees(np.arccos(a @ b / np.linalg.norm(a) / np.linalg.norm(b))) <= bound
+    assert est.diagnostics["blend_interface"]["used"] is blend, est.diagnostics["blend_interface"]
     tex = est.params.reflectance
     unseen = tex.seen == 0
     assert unseen.any() and np.all(np.isfinite(tex.values)) and np.all(tex.values[unseen].max(axis=-1) > 0)

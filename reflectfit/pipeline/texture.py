@@ -65,6 +65,12 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    denoised texels; in these passes the planes leave out texels whose signal is more than
    :data:`DENOISE_INTERFACE_MAX` interface, so that the body under a highlight is predicted from the body around it
    rather than from values made with the current y.
+   (6c) On a smooth blend under the highlight those predictions are still biased (a blend texel keeps its own
+   pixels' values). So before the last pass y is refitted on a window round the highlight with the body there a
+   mixture of a few colours whose weights are harmonic in the image (:mod:`.texture_blend`), and that y is kept
+   when several colours fit better than one (BIC) and the fit explains the window to within
+   :data:`.texture_blend.BLEND_MAX_CHI2` noise variances per value (a sharp boundary through the highlight is
+   not harmonic and keeps the alternation's y).
 7. **spectra** — E(λ) from y (:func:`reflectfit.spectral.illuminant.estimate_illuminant`, scaled as the uniform pipeline does). S(λ)
    per texel: the texel colours are quantised (k-means, :data:`SPECTRAL_CENTRES` centres in log x), the
    locally weighted Wiener estimate :func:`reflectfit.spectral.reflectance.estimate_reflectance` is made at each centre, and each
@@ -110,12 +116,13 @@ import numpy as np
 from ..errors import InputError
 from ..forward.scene import object_initial_guess, reference_luminance, scene_illuminant
 from ..spectra import GRID_NM, Spectrum, luminance
+from .texture_blend import fit_blend_interface
 from .texture_fill import choose_fill, fill_unseen
 
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for",
            "BLOCK_PX", "AFFINE", "WEIGHTED",
            "HIGHLIGHT_FIT", "NEUTRAL_BODY_DEG", "LEVEL_ITERATIONS",
-           "Y_ITERATIONS", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2",
+           "Y_ITERATIONS", "BLEND_INTERFACE", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2",
            "DENOISE_HALF_WIDTH", "DENOISE_FLOOR", "DENOISE_INTERFACE_MAX", "SPECTRAL_CENTRES",
            "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
 
@@ -127,6 +134,9 @@ AFFINE = True
 WEIGHTED = False
 #: Alternations of (texels, y) after the segment fit (step 6b).
 Y_ITERATIONS = 3
+#: Whether y is refitted with the body under the highlight a harmonic blend of the colours round it, where the
+#: evidence says it is one (step 6c, :mod:`.texture_blend`).
+BLEND_INTERFACE = True
 #: SIRT iterations that undo the blur of the pixels' footprints on the texels (step 5). Off: measured on the
 #: benchmark's seven 256×192 cases, 8 iterations lower the render errors (new illuminant 1.6–3.9 % → 2.4–3.6 %) but
 #: raise the texels' ΔE00 95th percentile (0.2–1.3 → 1.1–2.1), and on 96×72 captures the median too (two colours:
@@ -1237,10 +1247,21 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     sel_c = [good[offsets[c]:offsets[c + 1]] for c in range(len(rows))]
     footprints = [_Footprints(g, rr[u], size) for g, rr, u in zip(geometry, rows, sel_c)]
     vs = [np.maximum(var_x[offsets[c]:offsets[c + 1]][u], 1e-300) for c, u in enumerate(sel_c)]
+    blend = None
     for it in range(Y_ITERATIONS + 1):
+        last = it == Y_ITERATIONS or not gamma_ok
+        if last and gamma_ok and BLEND_INTERFACE:
+            # step 6c: y with the body under the highlight a harmonic blend of the colours round it, when the
+            # evidence says it is a blend that model explains (.texture_blend)
+            capture_of = np.repeat(np.arange(len(rows)), np.diff(offsets))
+            var_m = noise[0] * np.maximum(fit.M, 0) + noise[1]
+            blend = fit_blend_interface(A[good], B[good], fit.M[good], np.maximum(var_m[good], 1e-300),
+                                        pixels[good], y, groups=capture_of[good])
+            if blend.usable():
+                y = np.maximum(blend.y, 0.0)
+                y_log.append(y.copy())
         xp = (fit.M - B[:, None] * y[None, :]) / np.maximum(A, 1e-300)[:, None]
         xs_c = [xp[offsets[c]:offsets[c + 1]][u] for c, u in enumerate(sel_c)]
-        last = it == Y_ITERATIONS or not gamma_ok
         share_c = None
         if not last:                                 # interface share of each pixel's signal (DENOISE_INTERFACE_MAX)
             share = B * np.sum(y) / np.maximum(B * np.sum(y) + A * np.sum(np.maximum(xp, 0.0), axis=1), 1e-300)
@@ -1337,6 +1358,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         "saturation": None if saturation is None else float(saturation),
         "regions": [rg.counts() for rg in regions], "captures": names, "scenes": [s.path for s in loaded],
         "model_evaluations": fit.calls,
+        "blend_interface": None if blend is None else dict(blend.summary(), used=bool(blend.usable())),
     }
     params = ModelParams(alpha=float(alpha), beta=float(beta), gamma=float(gamma), n=float(n), reflectance=texture,
                          illuminant=Spectrum(GRID_NM, E(GRID_NM), name="estimated illuminant"), stderr=stderr,
