@@ -97,9 +97,13 @@ class BlendFit:
         return not self.reason and self.colours > 1 and self.chi2 <= limit
 
     def summary(self):
-        return {"colours": int(self.colours), "chi2": float(self.chi2), "chi2_one_colour": float(self.chi2_one),
-                "pixels": int(self.pixels), "lobe_share": float(self.lobe_share), "reason": self.reason,
-                "y": [float(v) for v in np.atleast_1d(self.y)]}
+        """A JSON-safe dict (NaN as ``None``) for ``diagnostics["blend_interface"]``."""
+        def num(v):
+            return float(v) if math.isfinite(v) else None
+
+        return {"colours": int(self.colours), "chi2": num(self.chi2), "chi2_one_colour": num(self.chi2_one),
+                "pixels": int(self.pixels), "lobe_share": num(self.lobe_share), "reason": self.reason,
+                "y": [num(v) for v in np.atleast_1d(self.y)]}
 
 
 def harmonic_basis(z, degree):
