@@ -63,9 +63,9 @@ def main(argv=None):
     cam = default_camera()
     vis = (GRID_NM >= 400) & (GRID_NM <= 700)
     for name in names:
-        _, pattern, colours, softness, which = known[name]
+        _, pattern, colours, softness, which = known[name][:5]
         with tempfile.TemporaryDirectory() as d:
-            scene = REPO / "scenes" / "painted_sphere.xml"
+            scene = REPO / "scenes" / (known[name][5] if len(known[name]) > 5 else "painted_sphere.xml")
             spp, seed = 256, 0
             if args.small:
                 text = scene.read_text().replace('name="width" value="256"', 'name="width" value="96"') \
@@ -112,13 +112,14 @@ def main(argv=None):
             n = np.bincount(seg)
             centre = np.stack([np.bincount(seg, px[:, i]) / n for i in range(2)], axis=1)
             y_blocks = T._segment_solve(A, Bt, Msyn, seg, np.ones(seg.size), (px - centre[seg]) / T.BLOCK_PX)[1]
-            print(f"{name} ({which}{', 96×72' if args.small else ''}): γ error {100 * (est.gamma_rad / truth.gamma - 1):+.2f} %; "
+            label = f"{name} ({which}{', 96×72' if args.small else ''})"
+            print(f"{label}: γ error {100 * (est.gamma_rad / truth.gamma - 1):+.2f} %; "
                   f"E from y_true {angle(y_true):.2f}°, from the estimate's y without step 6c {angle(est.y):.2f}° "
                   f"(y/y_true {np.round(est.y / y_true, 3)})")
-            print(f"  noise-free, block model (8 px, affine, one grid, not cut by colour: a blend's floor): y/y_true {np.round(y_blocks / y_true, 3)} "
-                  f"E {angle(y_blocks):.2f}°")
-            print("  | radius (lobe sd) | degree | noise-free E ° | noise-free colours | capture E ° | capture colours "
-                  "| capture χ²/value | one colour χ²/value | window pixels |")
+            print("  noise-free, block model (8 px, affine, one grid, not cut by colour: a blend's floor): "
+                  f"y/y_true {np.round(y_blocks / y_true, 3)} E {angle(y_blocks):.2f}°")
+            print("  | radius (lobe sd) | degree | noise-free E ° | noise-free colours | capture E ° "
+                  "| capture colours | capture χ²/value | one colour χ²/value | window pixels |")
             for R in radii:
                 for deg in degrees:
                     s = fit_blend_interface(A, Bt, Msyn, var, px, y_true, radius=R, degree=deg)

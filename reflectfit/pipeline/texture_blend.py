@@ -45,13 +45,16 @@ __all__ = ["BlendFit", "fit_blend_interface", "harmonic_basis", "BLEND_RADIUS", 
            "BLEND_MIN_LOBE_SHARE"]
 
 #: Radius of the window round the highlight, in standard deviations of the lobe (the B²-weighted spread of the
-#: pixel positions along each principal axis). Chosen on the dev cases (four-smooth, stripes-smooth, two-sharp,
-#: four-sharp; benchmarks/RESULTS_textures.md, "The body under the highlight as a harmonic blend").
+#: pixel positions along each principal axis). Chosen on the dev cases four-smooth and stripes-smooth (capture E
+#: 0.64° / 0.86° at 2.5, 0.72° / 1.76° at 3, 0.71° / 2.83° at 4; benchmarks/RESULTS_textures.md, "The body under
+#: the highlight as a harmonic blend"); below ≈ 2.2 the window holds less than BLEND_MIN_LOBE_SHARE of the lobe.
 BLEND_RADIUS = 2.5
-#: Degree of the harmonic polynomials of the weights (2 d + 1 functions). Chosen on the dev cases (as above).
+#: Degree of the harmonic polynomials of the weights (2 d + 1 functions). Chosen on the same dev cases (degree 3
+#: and 4 equal, 2 worse on stripes-smooth: 1.26°).
 BLEND_DEGREE = 3
 #: Largest mean squared residual (noise-model variances per value) at which the blend fit is used. Chosen on the
-#: dev cases (as above).
+#: dev cases: the smooth ones 2.76 and 4.96 (3.60 at 96×72), the sharp ones 39.6 and 85.0 (30.6 at 96×72); 12 is
+#: about the geometric middle of 4.96 and 30.6.
 BLEND_MAX_CHI2 = 12.0
 #: Least share of the highlight (Σ B² over the fitted pixels) that must fall inside the window: with two separate
 #: lobes (two lights) one window is not the highlight, and the fit is not made.
@@ -107,7 +110,9 @@ class BlendFit:
 
 
 def harmonic_basis(z, degree):
-    """Harmonic polynomials 1, Re z^d, Im z^d (d = 1 … ``degree``) at complex positions ``z`` (N,): (N, 2 degree + 1)."""
+    """Harmonic polynomials 1, Re z^d, Im z^d (d = 1 … ``degree``) at complex positions ``z`` (N,).
+
+    Returns an array of shape (N, 2 degree + 1)."""
     cols = [np.ones(z.shape[0])]
     zd = np.ones_like(z)
     for _ in range(int(degree)):
