@@ -10,7 +10,42 @@ of whichever it is.
 
 from ..errors import InputError
 
-__all__ = ["estimate_object", "write_object_outputs", "check_options", "KINDS"]
+__all__ = ["estimate_object", "write_object_outputs", "check_options", "texture_memory_bytes", "KINDS",
+           "TEXTURE_BYTES_PER_TEXEL", "TEXTURE_BASE_BYTES"]
+
+#: Peak memory of a textured estimate per texel (bytes), with the default refinement and sharp edges: an upper
+#: bound from ``reflectfit estimate --textured --texture-size S S`` on the 256×192 capture of a painted sphere
+#: (peak RSS 3.0 GiB at 1024², past 9.9 GiB at 2048² when stopped after 400 s; about 1.1 GiB at the default
+#: 846×550; benchmarks/RESULTS_textures.md, "Texture size and memory"). Used to refuse a ``--texture-size`` that
+#: the machine's memory cannot hold, before anything is read.
+TEXTURE_BYTES_PER_TEXEL = 3500
+#: Memory of a textured estimate besides its texels (bytes): the renderer, the capture and the uniform fit.
+TEXTURE_BASE_BYTES = 600 * 2 ** 20
+
+
+def texture_memory_bytes(width, height):
+    """Peak memory (bytes) that a textured estimate of a ``width`` × ``height`` texture needs, an upper bound
+    (:data:`TEXTURE_BYTES_PER_TEXEL`, :data:`TEXTURE_BASE_BYTES`)."""
+    return TEXTURE_BASE_BYTES + TEXTURE_BYTES_PER_TEXEL * int(width) * int(height)
+
+
+def available_memory_bytes():
+    """Memory this process may still use (bytes): ``MemAvailable`` of /proc/meminfo, else the physical memory;
+    None when neither is known."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        import os
+
+        return int(os.sysconf("SC_PHYS_PAGES")) * int(os.sysconf("SC_PAGE_SIZE"))
+    except (ValueError, OSError, AttributeError):
+        return None
+
 
 #: ``auto``: the evidence decides (objects with UVs; others are uniform); ``uniform``: one S(λ) (SPEC §3);
 #: ``textured``: a reflectance texture (SPEC §7; the object needs UVs).
@@ -116,6 +151,15 @@ def check_options(kind, *, texture_size=None, materials=None, refine_texture=Non
     if materials is not None and sharp_edges:
         raise InputError("--sharp-edges and --materials cannot be combined (the materials' weights describe the "
                          "classical texels); give one of them")
+    if texture_size is not None and kind != "uniform":
+        need, have = texture_memory_bytes(*texture_size), available_memory_bytes()
+        if have is not None and need > have:
+            gib = 2 ** 30
+            side = int(((have - TEXTURE_BASE_BYTES) / TEXTURE_BYTES_PER_TEXEL) ** 0.5) if have > TEXTURE_BASE_BYTES else 0
+            raise InputError(f"--texture-size {texture_size[0]} {texture_size[1]}: a texture of "
+                             f"{texture_size[0] * texture_size[1] / 1e6:.1f} M texels needs about {need / gib:.0f} GiB "
+                             f"of memory and {have / gib:.0f} GiB is available; ask for at most about {side}×{side} "
+                             "texels, or leave --texture-size out (the size then follows the capture's footprint)")
     if materials is not None and texture_size is not None and materials > texture_size[0] * texture_size[1]:
         raise InputError(f"--materials {materials}: more materials than the {texture_size[0] * texture_size[1]} "
                          "texels of --texture-size")
