@@ -81,6 +81,14 @@ CASES = [
     ("gradient-v", "gradient", ["blue sky", "orange"], 0.0, "dev"),
     ("three-saturated", "three", ["VS15", "VS8", "TCS12"], 0.0, "fresh"),
     ("cylinder-checker", "checker", ["red", "cyan", "neutral 5 (.70 D)"], 0.0, "dev", "painted_cylinder.xml"),
+    # smooth blends added (2026-12-17, fifth session) before a change to the interface colour under blends was
+    # judged on them: softnesses between the dev and held-out smooth cases, colours no case used; run once each
+    # with the change off and on.
+    ("stripes-smooth-2", "stripes", ["VS2", "VS9", "TCS05", "neutral 8 (.23 D)"], 0.05, "fresh"),
+    ("four-smooth-3", "four", ["VS12", "VS4", "TCS09", "yellow"], 0.04, "fresh"),
+    ("three-smooth", "three", ["VS1", "VS6", "TCS10"], 0.05, "fresh"),
+    ("two-smooth", "two", ["purple", "VS13"], 0.06, "fresh"),
+    ("disc-smooth", "disc", ["VS5", "TCS11"], 0.04, "fresh"),
 ]
 
 
