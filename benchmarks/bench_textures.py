@@ -86,7 +86,7 @@ CASES = [
     # with the change off and on.
     ("stripes-smooth-2", "stripes", ["VS2", "VS9", "TCS05", "neutral 8 (.23 D)"], 0.05, "fresh"),
     ("four-smooth-3", "four", ["VS12", "VS4", "TCS09", "yellow"], 0.04, "fresh"),
-    ("three-smooth", "three", ["VS1", "VS6", "TCS10"], 0.05, "fresh"),
+    ("two-smooth-2", "two", ["VS1", "TCS10"], 0.05, "fresh"),
     ("two-smooth", "two", ["purple", "VS13"], 0.06, "fresh"),
     ("disc-smooth", "disc", ["VS5", "TCS11"], 0.04, "fresh"),
 ]
