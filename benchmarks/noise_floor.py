@@ -3,9 +3,9 @@ from six noisy band values of the benchmark's populations?
 
 The benchmark (``bench_generalisation.py``) adds independent Gaussian noise of 2 % of each band value
 (``s_k = a_k (1 + 0.02 ε_k)``, ``a = A E``) and scores white-point ΔE00, spectral angle and smoothed angle of
-lamps, and body-colour ΔE00 under D65 of reflectances estimated from ``b = A (E S)``.  Here two reference
-estimators are fitted for each population, camera and noise level, and scored on the benchmark's own draws
-(the same spectra, the same noise draws for seed 0, and further noise seeds):
+lamps, and body-colour ΔE00 under D65 of reflectances estimated from ``b = A (E S)``.  Here three reference
+estimators and an oracle are fitted for each population, camera and noise level, and scored on the benchmark's
+own draws (the same spectra, the same noise draws for seed 0, and further noise seeds):
 
 * **linear** — the linear minimum-mean-square-error (Wiener) estimator of the scored quantity from the noisy band
   values, for the population: ``t̂ = W s`` with ``W = (Σ t aᵀ)(Σ a aᵀ + σ² diag Σ a²)⁻¹`` over a training sample
@@ -18,16 +18,27 @@ estimators are fitted for each population, camera and noise level, and scored on
   log-normal approximation of the 2 % noise, exact to O(σ²)).  The white point is the posterior mean of CIELAB
   (the white point's Lab as :func:`reflectfit.spectral.common.white_point_delta_e00` computes it), the spectrum
   the posterior mean of the 400–700 nm-normalised spectra (the direction that maximises the expected cosine),
-  a reflectance the posterior mean of the training reflectances scaled to the band values.  As the sample grows
-  this is the Bayes estimator for squared error in Lab / the expected cosine, so its error is what the best
-  estimator for the population attains (for the mean; the median and 90th percentile are close to optimal,
-  not optimal).  A finite sample makes it worse, never better: the same estimator on a quarter of the sample
-  (``Bayes N/4``) shows whether the numbers have converged, and ``ESS`` is the median effective sample size.
+  a reflectance the posterior mean of the training reflectances scaled to the band values.  With an unlimited
+  sample this is the Bayes estimator (squared error in Lab / expected cosine); with a finite one it is starved
+  where the posterior is narrow compared with the sample's spacing: ``ESS`` is its median effective sample size.
+* **local linear** — a nonparametric regression of the same targets on the centred log band values of the
+  training spectra *with the benchmark's noise drawn on them*, fitted over the k nearest training points of each
+  query (tricube weights, k from (100, 300, 1000, 3000) chosen on validation draws).  It estimates the same
+  posterior mean E[t | s] without the likelihood and needs far fewer samples than the importance weights (the
+  local linear term removes the window's first-order bias).  ``local linear N/4``: the same on a quarter of the
+  training sample — where the two agree, the estimate has stopped improving with the sample.
+* **oracle fit** — not an estimator: the truth moved by the least-curvature correction that reproduces the noisy
+  band values exactly.  The error of a method that knew the spectrum's shape and honoured the data exactly.
+
+Every estimator's error is an upper bound of the floor (the Bayes risk): no estimator can do better than the
+best one for the population, and each of these is one estimator.  The local linear and Bayes estimates approach
+the floor as the sample grows; "floor" in the tables below means the best of them, with that caveat.
 
 Noise-free rows (the *noise-free part*: what six bands cannot see, without noise): the same estimators at σ = 0;
 the Bayes kernel then needs a bandwidth, chosen per camera from (0.002, 0.005, 0.01, 0.02) on held-in
 validation draws of another seed (criterion: mean white ΔE00 for lamps, mean ΔE00 D65 for reflectances) — it is
-an upper bound of the noise-free floor, limited by the sample's density.
+an upper bound of the noise-free floor, limited by the sample's density (the local linear estimate gets its k
+likewise).
 
 Populations:
 
@@ -36,15 +47,17 @@ Populations:
   These are floors in the proper sense: the prior is the population's own.
 * ``measured LOO`` (and its ``smooth measured`` subset): the other measured lamps, each lamp with every lamp
   within 3° of it removed from the training set, as the benchmark holds them out (noise-free Bayes bandwidth:
-  the project's model floor, 0.002).  The prior is ~400 lamps, not the population: a reference, not a floor.
+  the project's model floor, 0.002; no local linear estimate, as ~400 lamps leave no held-in data to choose k
+  on).  The prior is ~400 lamps, not the population: a reference, not a floor.
 * reflectances ``Munsell``, ``TM-30 R4880``, ``ColorChecker``, ``CIE TCS + CQS VS``: the basis's training
-  spectra (without the set's own for Munsell and TM-30, as in the benchmark) as an empirical prior: a reference.
+  spectra (without the set's own for Munsell and TM-30, as in the benchmark) as an empirical prior: a reference
+  (bandwidth and k chosen on 200 spectra held out of that training set).
   Every reflectance's lamp (D65, A, FL11, LED-B3 in turn) is known exactly here, where the benchmark estimates it:
   more information, so a lower error than any estimator of the benchmark could reach with the same prior.
 
 Usage::
 
-    PYTHONPATH=. python benchmarks/noise_floor.py [--quick] [--seeds N] > table.md
+    PYTHONPATH=. python benchmarks/noise_floor.py [--quick] [--seeds N] [--train N] [--only lamps] > table.md
 
 ``--quick``: the benchmark's quick subsets, training samples of 15 000, two noise seeds (a few minutes).
 """
@@ -237,6 +250,7 @@ def local_linear(s, a, targets, noise, k, *, seed=TRAIN_SEED, chunk=64):
     targets : array of shape (N, P)
         Scale-free scored quantity of each training spectrum.
     """
+    k = min(k, len(a) - 1)                  # a small training set (an empirical prior's quarter) caps k
     rng = np.random.default_rng(seed)
     an = np.maximum(a * (1.0 + noise * rng.standard_normal(a.shape)), 1e-12) if noise > 0 else a
     y = _centred_log(an)[:, :-1]            # the last coordinate is minus the sum of the others
@@ -557,11 +571,16 @@ def main():
     ap.add_argument("--quick", action="store_true", help="the benchmark's quick subsets, small training samples")
     ap.add_argument("--seeds", type=int, default=None, help="noise seeds at 2 %% (default 4; quick 2)")
     ap.add_argument("--only", choices=("lamps", "reflectances"), default=None, help="run one part")
+    ap.add_argument("--train", type=int, default=None,
+                    help="training draws per synthetic population (default 60000; quick 15000)")
     args = ap.parse_args()
-    seeds = args.seeds or (2 if args.quick else 4)
+    seeds = args.seeds if args.seeds is not None else (2 if args.quick else 4)
     if seeds < 1:
         sys.exit("noise_floor: --seeds must be at least 1")
-    n_train = 15_000 if args.quick else 60_000
+    n_train = args.train if args.train is not None else (15_000 if args.quick else 60_000)
+    if n_train < 4 * max(NEIGHBOURS) + 4:
+        sys.exit(f"noise_floor: --train must be at least {4 * max(NEIGHBOURS) + 4} (a quarter of it holds the "
+                 f"largest neighbour count, {max(NEIGHBOURS)})")
     cams = bg.cameras()
     t0 = time.perf_counter()
 
@@ -591,7 +610,8 @@ def main():
     print("## Noise floor: the best estimators for the populations (linear MMSE, Bayes posterior mean)\n")
     print_table(rows, list(cams), seeds)
     print(f"<!-- Produced by: PYTHONPATH=. python benchmarks/noise_floor.py{' --quick' if args.quick else ''}"
-          f"{' --seeds %d' % args.seeds if args.seeds else ''}{' --only ' + args.only if args.only else ''} "
+          f"{' --seeds %d' % args.seeds if args.seeds is not None else ''}{' --only ' + args.only if args.only else ''}"
+          f"{' --train %d' % args.train if args.train is not None else ''} "
           f"({time.perf_counter() - t0:.0f} s, training samples {n_train}, shared 2-core machine) -->")
 
 
