@@ -48,7 +48,9 @@ Populations:
 * ``measured LOO`` (and its ``smooth measured`` subset): the other measured lamps, each lamp with every lamp
   within 3° of it removed from the training set, as the benchmark holds them out (noise-free Bayes bandwidth:
   the project's model floor, 0.002; no local linear estimate, as ~400 lamps leave no held-in data to choose k
-  on).  The prior is ~400 lamps, not the population: a reference, not a floor.
+  on).  The prior is ~400 lamps, not the population: a reference, not a floor.  The smooth measured lamps are
+  also estimated with the synthetic smooth lamps' prior (``smooth measured, synthetic-smooth prior``; its
+  settings chosen on that generator's validation draws): a reference for lamps of that kind.
 * reflectances ``Munsell``, ``TM-30 R4880``, ``ColorChecker``, ``CIE TCS + CQS VS``: the basis's training
   spectra (without the set's own for Munsell and TM-30, as in the benchmark) as an empirical prior: a reference
   (bandwidth and k chosen on 200 spectra held out of that training set).
@@ -131,6 +133,10 @@ OURS = {
     ("CIE TCS + CQS VS", 0.02): {"d65": ((1.170, 2.023), (0.917, 1.606), (0.993, 2.134))},
     ("CIE TCS + CQS VS", 0.0): {"d65": ((0.324, 0.819), (0.258, 0.756), (0.190, 0.642))},
 }
+
+#: The smooth measured lamps estimated with the synthetic smooth lamps' prior (a reference: they were not drawn
+#: from it).
+SMOOTH_PRIOR = "smooth measured, synthetic-smooth prior"
 
 #: Issue 7's targets (noise-free value; "at most twice" with 2 % noise): (population, metric, statistic) -> limit.
 TARGETS = {("synthetic smooth", "angle", 50): 0.5, ("synthetic smooth", "angle", 90): 1.5,
@@ -325,7 +331,10 @@ def lamp_scores(est, truth):
                 "smoothed": angles_deg(spec, truth, 20.0)} for k, (lab, spec) in est.items()}
 
 
-def run_synthetic_lamps(name, test, gen, train_seed, n_train, cams, seeds, log):
+def run_synthetic_lamps(name, test, gen, train_seed, n_train, cams, seeds, log, index=None):
+    """Lamps ``test`` (N, W) estimated with the prior of the generator ``gen``; ``index``: each lamp's case
+    number in the benchmark's set (for its noise seed; default 0..N-1)."""
+    index = np.arange(len(test)) if index is None else np.asarray(index)
     train = gen(n_train, train_seed)
     xyz = XYZ_on_grid(train, GRID_NM)
     val = gen(300, VALIDATION_SEED + train_seed % 10)
@@ -345,7 +354,8 @@ def run_synthetic_lamps(name, test, gen, train_seed, n_train, cams, seeds, log):
                 white_lab_ll(s_val, train, A, noise, k, xyz), lab_val)))
             per_seed = []
             for j in range(seeds if noise > 0 else 1):
-                s = noisy_bands(test @ A.T, noise, _noise_seeds(len(test), j, lamp=True))
+                sd = _noise_seeds(int(index.max()) + 1, j, lamp=True)
+                s = noisy_bands(test @ A.T, noise, [sd[i] for i in index])
                 est, e = lamp_estimates(s, train, A, noise, sigma, xyz, k=kk)
                 quarter, _ = lamp_estimates(s, train[: n_train // 4], A, noise, sigma, xyz[: n_train // 4], k=kk)
                 est["local linear N/4"] = quarter["local linear"]
@@ -516,7 +526,7 @@ def print_table(rows, cam_names, seeds):
           "| oracle fit | ours | target |")
     print("|---|---|---|---|---:|---:|---|---|---|---|---|---|---|")
     metrics = {"white": "white ΔE00", "angle": "angle °", "smoothed": "smoothed angle °", "d65": "ΔE00 D65"}
-    order = ["synthetic smooth", "smooth measured", "measured LOO", "synthetic LED", "synthetic", "Munsell",
+    order = ["synthetic smooth", "smooth measured", SMOOTH_PRIOR, "measured LOO", "synthetic LED", "synthetic", "Munsell",
              "TM-30 R4880", "ColorChecker", "CIE TCS + CQS VS", "reflectances (all sets)"]
     for pop in order:
         for metric in metrics:
@@ -530,11 +540,12 @@ def print_table(rows, cam_names, seeds):
                     cells = []
                     for est in ("linear", "Bayes", "local linear", "local linear N/4", "oracle fit"):
                         cells.append(_fmt(*_stats(per_seed, est, metric)) if est in per_seed[0][0] else "—")
-                    ours = OURS.get((pop, noise), {}).get(metric)
+                    base = "smooth measured" if pop == SMOOTH_PRIOR else pop
+                    ours = OURS.get((base, noise), {}).get(metric)
                     ours = "—" if ours is None else (
                         f"{ours[ci][0]:.2f} / {ours[ci][1]:.2f}" if ours[ci][0] is not None else f"— / {ours[ci][1]:.2f}")
                     tgt = [f"{'median' if q == 50 else '90th'} ≤ {lim * (2 if noise else 1):g}"
-                           for (p, m, q), lim in TARGETS.items() if p == pop and m == metric]
+                           for (p, m, q), lim in TARGETS.items() if p == base and m == metric]
                     e = per_seed[0][1]
                     ess_s = "—" if not np.isfinite(e) else f"{e:.0f}"
                     opts = [f"bw {info['bw']:g}"] if info and info.get("bw") else []
@@ -596,6 +607,10 @@ def main():
                                         phosphor_leds, TRAIN_SEED + 1, n_train, cams, seeds, log))
         rows.update(run_measured(sets["measured LOO"], {n for n, _, _ in sets["smooth measured"]}, cams, seeds,
                                  log))
+        names = [n for n, _, _ in sets["measured LOO"]]
+        rows.update(run_synthetic_lamps(SMOOTH_PRIOR, np.array([e for _, e, _ in sets["smooth measured"]]),
+                                        smooth_lamps, TRAIN_SEED, n_train, cams, seeds, log,
+                                        index=[names.index(n) for n, _, _ in sets["smooth measured"]]))
     if args.only in (None, "reflectances"):
         rsets = []
         for set_name, spectra, basis in bg.reflectance_sets(args.quick):
