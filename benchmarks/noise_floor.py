@@ -89,6 +89,8 @@ VIS = sc.VISIBLE
 TRAIN_SEED = 5000
 #: Held-in validation draws for the noise-free bandwidth.
 VALIDATION_SEED = 6000
+#: Relative band noise of the noisy rows: the benchmark's 2 % (``--noise`` asks the same question at another
+#: level; "ours" is then not shown, as the benchmark ran at 2 % only).
 NOISE = 0.02
 #: Noise-free Bayes bandwidths tried (log band units); the choice is made on validation draws.
 BANDWIDTHS = (0.002, 0.005, 0.01, 0.02)
@@ -541,7 +543,7 @@ def print_table(rows, cam_names, seeds):
                     for est in ("linear", "Bayes", "local linear", "local linear N/4", "oracle fit"):
                         cells.append(_fmt(*_stats(per_seed, est, metric)) if est in per_seed[0][0] else "—")
                     base = "smooth measured" if pop == SMOOTH_PRIOR else pop
-                    ours = OURS.get((base, noise), {}).get(metric)
+                    ours = OURS.get((base, noise), {}).get(metric) if noise in (0.0, 0.02) else None
                     ours = "—" if ours is None else (
                         f"{ours[ci][0]:.2f} / {ours[ci][1]:.2f}" if ours[ci][0] is not None else f"— / {ours[ci][1]:.2f}")
                     tgt = [f"{'median' if q == 50 else '90th'} ≤ {lim * (2 if noise else 1):g}"
@@ -554,10 +556,12 @@ def print_table(rows, cam_names, seeds):
                     print(f"| {pop} | {metrics[metric]} | {cam} | {nz} | {n} | {ess_s} | {' | '.join(cells)} "
                           f"| {ours} | {', '.join(tgt) or '—'} |")
     print()
-    print(f"Cells: median / 90th percentile on the benchmark's own noise draws (seed 0); in brackets the range of "
-          f"each over {seeds} noise seeds (the benchmark's and {seeds - 1} more). ESS: median effective sample size "
-          f"of the Bayes weights. bw: the noise-free Bayes bandwidth (log band units); k: the local linear "
-          f"regression's neighbour count (both chosen on validation draws).\n")
+    spread = (f"; in brackets the range of each over {seeds} noise seeds (the benchmark's and {seeds - 1} more)"
+              if seeds > 1 else "")
+    print(f"Cells: median / 90th percentile on the benchmark's own noise draws (seed 0){spread}. ESS: median "
+          f"effective sample size of the Bayes weights. bw: the noise-free Bayes bandwidth (log band units); k: the "
+          f"local linear regression's neighbour count (both chosen on validation draws). Targets: the issue's "
+          f"(twice the noise-free limit for the noisy rows).\n")
 
 
 def pool_reflectances(rows, cam_names):
@@ -584,7 +588,13 @@ def main():
     ap.add_argument("--only", choices=("lamps", "reflectances"), default=None, help="run one part")
     ap.add_argument("--train", type=int, default=None,
                     help="training draws per synthetic population (default 60000; quick 15000)")
+    ap.add_argument("--noise", type=float, default=0.02,
+                    help="relative band noise of the noisy rows (default 0.02, the benchmark's)")
     args = ap.parse_args()
+    global NOISE
+    if not (0.0 < args.noise < 0.5):
+        sys.exit("noise_floor: --noise must be a relative standard deviation in (0, 0.5), e.g. 0.02")
+    NOISE = args.noise
     seeds = args.seeds if args.seeds is not None else (2 if args.quick else 4)
     if seeds < 1:
         sys.exit("noise_floor: --seeds must be at least 1")
@@ -626,7 +636,8 @@ def main():
     print_table(rows, list(cams), seeds)
     print(f"<!-- Produced by: PYTHONPATH=. python benchmarks/noise_floor.py{' --quick' if args.quick else ''}"
           f"{' --seeds %d' % args.seeds if args.seeds is not None else ''}{' --only ' + args.only if args.only else ''}"
-          f"{' --train %d' % args.train if args.train is not None else ''} "
+          f"{' --train %d' % args.train if args.train is not None else ''}"
+          f"{' --noise %g' % args.noise if args.noise != 0.02 else ''} "
           f"({time.perf_counter() - t0:.0f} s, training samples {n_train}, shared 2-core machine) -->")
 
 
