@@ -445,7 +445,7 @@ def reflectance_scores(est, truth, d65):
     return {k: {"d65": d[:, j]} for j, k in enumerate(keys)}
 
 
-def _by_light(test, noise, seeds):
+def _by_light(test, seeds):
     """Index sets per lamp (the benchmark's assignment: reflectance i under LIGHTS[i % 4]) and the band noise
     seeds of each."""
     n = len(test)
@@ -457,7 +457,7 @@ def _by_light(test, noise, seeds):
 def _refl_pass(test, train, A, lights, noise, sigma, k, seeds, quarter=False):
     est = {}
     es = []
-    for L, idx, sd in _by_light(test, noise, seeds):
+    for L, idx, sd in _by_light(test, seeds):
         EA = A * lights[L][None, :]
         b = noisy_bands(test[idx] @ EA.T, noise, sd)
         e_L, e = reflectance_estimates(b, train, EA, noise, sigma, k)
@@ -528,8 +528,8 @@ def print_table(rows, cam_names, seeds):
           "| oracle fit | ours | target |")
     print("|---|---|---|---|---:|---:|---|---|---|---|---|---|---|")
     metrics = {"white": "white ΔE00", "angle": "angle °", "smoothed": "smoothed angle °", "d65": "ΔE00 D65"}
-    order = ["synthetic smooth", "smooth measured", SMOOTH_PRIOR, "measured LOO", "synthetic LED", "synthetic", "Munsell",
-             "TM-30 R4880", "ColorChecker", "CIE TCS + CQS VS", "reflectances (all sets)"]
+    order = ["synthetic smooth", "smooth measured", SMOOTH_PRIOR, "measured LOO", "synthetic LED", "synthetic",
+             "Munsell", "TM-30 R4880", "ColorChecker", "CIE TCS + CQS VS", "reflectances (all sets)"]
     for pop in order:
         for metric in metrics:
             for noise in (0.0, NOISE):
@@ -544,8 +544,11 @@ def print_table(rows, cam_names, seeds):
                         cells.append(_fmt(*_stats(per_seed, est, metric)) if est in per_seed[0][0] else "—")
                     base = "smooth measured" if pop == SMOOTH_PRIOR else pop
                     ours = OURS.get((base, noise), {}).get(metric) if noise in (0.0, 0.02) else None
-                    ours = "—" if ours is None else (
-                        f"{ours[ci][0]:.2f} / {ours[ci][1]:.2f}" if ours[ci][0] is not None else f"— / {ours[ci][1]:.2f}")
+                    if ours is not None:
+                        med = "—" if ours[ci][0] is None else f"{ours[ci][0]:.2f}"
+                        ours = f"{med} / {ours[ci][1]:.2f}"
+                    else:
+                        ours = "—"
                     tgt = [f"{'median' if q == 50 else '90th'} ≤ {lim * (2 if noise else 1):g}"
                            for (p, m, q), lim in TARGETS.items() if p == base and m == metric]
                     e = per_seed[0][1]
