@@ -10,8 +10,16 @@ render of four-colour blends"):
 * into the highlight window (pixels where the truth's interface is ≥ 2 % of its signal in the capture) and the
   rest;
 * per band;
-* by swaps: the estimate's texture with the other estimate's E (α refitted so that α S E keeps each texel's band
-  values), and the estimate's interface level (β) with the other's.
+* by swaps: the estimate's texture with the other estimate's E, with the E estimated from the true y and with
+  the true E (the texture rescaled per wavelength so that S E, hence each texel's band values, stay the
+  estimate's), and the estimate's interface level (β) with the other's;
+* the E of each estimate against the true one at the bands' peaks (same luminance), and y against the true
+  y = β ∫ E c_k dλ;
+* the blend fit of step 6c redone on its own inputs for every number of colours (y ± its standard error, χ² per
+  band, E angle, and the render under A with step 6c's texture and that E).
+
+Also the share of each band in the sum of squares of the true render under A (the weight of each band's error in
+the metric).
 
     python benchmarks/diag_texture_ni.py [--cases four-smooth-3,four-smooth-2,four-smooth] [--save DIR]
 """
@@ -72,13 +80,20 @@ def run(name, tmp, save=None):
     truth = painted.textured_params(tmp / f"{name}_truth.exr", tex)
     cap, _, info = simulate(scene, cam, truth, spp=256, seed=0, full_well=8000, read_noise=3)
     est = {}
-    flag0 = T.BLEND_INTERFACE
+    flag0, fit0 = T.BLEND_INTERFACE, T.fit_blend_interface
+    seen_args = []
+
+    def recording(*a, **kw):                         # the blend fit's own inputs, to try each number of colours
+        seen_args.append((a, kw))
+        return fit0(*a, **kw)
+
     try:
+        T.fit_blend_interface = recording
         for flag in (False, True):
             T.BLEND_INTERFACE = flag
             est[flag] = estimate_texture([cap], [scene], cam, saturation=info["saturation"])
     finally:
-        T.BLEND_INTERFACE = flag0
+        T.BLEND_INTERFACE, T.fit_blend_interface = flag0, fit0
     r_t = _render(truth, scene, cam, "A")
     rb_t = _render(truth, scene, cam, "A", beta=0.0)
     cap_t = _render(truth, scene, cam, None)
@@ -89,6 +104,9 @@ def run(name, tmp, save=None):
     vis = (GRID_NM >= 400) & (GRID_NM <= 700)
     Et = truth.illuminant(GRID_NM)
     print(f"\n## {name}: {int(m.sum())} object pixels, highlight window {int((m & hl).sum())} pixels")
+    ss = np.mean(r_t[m] ** 2, axis=0)
+    print("share of each band in the true render's sum of squares under A: "
+          + " ".join(f"{v:.3f}" for v in ss / ss.sum()))
     rows, maps = [], {"truth_A": r_t, "truth_A_body": rb_t, "highlight": hl}
     for flag, e in est.items():
         p = e.params
@@ -146,6 +164,22 @@ def run(name, tmp, save=None):
         s_ = as_E(E, truth)
         print(f"  E {label} / E_true (same luminance) at the bands' peaks {np.round(centres)}: "
               + " ".join(f"{v:.4f}" for v in np.interp(centres, GRID_NM, s_(GRID_NM) / Et)))
+    if seen_args:
+        a, kw = seen_args[-1]
+        f = fit0(*a, **kw)
+        p_on = est[True].params
+        print(f"\n  blend fit per number of colours (BIC's choice {f.colours}); y / y_true / mean ± stderr / mean, "
+              "then χ² per band, E angle ° and the render under A with on's texture and this E (rel RMSE %):")
+        for t in f.trials:
+            q = t["y"] / y_true
+            E_t = as_E(estimate_illuminant(np.maximum(t["y"], 0), cam).spectrum, p_on)
+            Ev = E_t(GRID_NM)
+            ang = float(np.degrees(np.arccos(np.clip(Ev[vis] @ Et[vis] / np.linalg.norm(Ev[vis]) /
+                                                     np.linalg.norm(Et[vis]), -1, 1))))
+            rA = 100 * _rel(_render(_with_E(p_on, _illum(p_on, E_t), cam), scene, cam, "A"), r_t, m)
+            print(f"  P={t['colours']} χ² {t['chi2']:.2f} BIC {t['bic']:.0f}: "
+                  + " ".join(f"{v:.3f}±{e:.3f}" for v, e in zip(q / q.mean(), t["y_stderr"] / y_true / q.mean()))
+                  + " | χ² " + " ".join(f"{v:.2f}" for v in t["chi2_band"]) + f" | E {ang:.2f}° | A {rA:.2f} %", flush=True)
     print("\nswaps (render under A, rel RMSE %):")
     p_off, p_on = est[False].params, est[True].params
     for label, q in (("on's texture+α, off's E and β", _with_E(p_on, p_off, cam)),

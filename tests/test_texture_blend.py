@@ -128,3 +128,36 @@ def test_no_interface_and_two_lobes_are_reported():
     f = fit_blend_interface(np.ones(yy.size), two, M + two[:, None], np.ones_like(M), np.stack([yy, xx], 1),
                             np.ones(3))
     assert not f.usable() and f.reason == "no highlight in one window" and f.lobe_share < 0.9
+
+
+def test_y_stderr_matches_the_scatter_over_noise_draws():
+    """The blend fit's y standard error (least-squares covariance) agrees with the scatter of y over 40 noise draws
+    of a two-colour ramp under a Gaussian lobe (within 35 %: the scatter of 40 draws has a relative sd of ≈ 11 %),
+    the fit is unbiased there (mean within 4 standard errors of the mean), and a forced number of colours is used
+    and every count tried is reported."""
+    from reflectfit.pipeline.texture_blend import fit_blend_interface
+
+    yy, xx = np.mgrid[0:40, 0:40].reshape(2, -1).astype(float)
+    lobe = np.exp(-((xx - 20) ** 2 + (yy - 20) ** 2) / (2 * 3.0 ** 2))
+    t = np.clip((xx - 10) / 20, 0, 1)[:, None]
+    body = (1 - t) * [0.2, 0.5, 0.1] + t * [0.6, 0.1, 0.3]
+    y_true = np.array([1.0, 0.9, 0.8])
+    M0 = body + lobe[:, None] * y_true
+    sigma = 0.01
+    rng = np.random.default_rng(7)
+    ys, ses = [], []
+    for _ in range(40):
+        M = M0 + sigma * rng.standard_normal(M0.shape)
+        f = fit_blend_interface(np.ones(1600), lobe, M, np.full(M.shape, sigma ** 2), np.stack([yy, xx], 1), y_true)
+        assert f.colours == 2 and f.y_stderr.shape == (3,)
+        ys.append(f.y)
+        ses.append(f.y_stderr)
+    ys, se = np.array(ys), np.mean(ses, axis=0)
+    ratio = ys.std(axis=0, ddof=1) / se
+    assert np.all((ratio > 0.65) & (ratio < 1.35)), ratio
+    assert np.all(np.abs(ys.mean(axis=0) - y_true) < 4 * se / np.sqrt(len(ys))), (ys.mean(axis=0), se)
+    forced = fit_blend_interface(np.ones(1600), lobe, M, np.full(M.shape, sigma ** 2), np.stack([yy, xx], 1),
+                                 y_true, colours=3)
+    assert forced.colours == 3
+    assert [t_["colours"] for t_ in forced.trials] == [1, 2, 3]
+    assert forced.summary()["y_stderr"] is not None

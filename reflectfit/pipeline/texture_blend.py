@@ -84,6 +84,11 @@ class BlendFit:
         Share of Σ B² inside the window.
     reason : str
         Why no fit was made ("" when one was).
+    y_stderr : array of shape (K,)
+        Standard errors of y from the least-squares covariance, scaled by ``chi2`` when it is above 1.
+    trials : list of dict
+        Every number of colours tried: ``colours``, ``chi2``, ``bic``, ``y``, ``y_stderr``, ``chi2_band`` (the
+        mean squared residual per band).
     """
 
     y: np.ndarray
@@ -93,6 +98,8 @@ class BlendFit:
     pixels: int = 0
     lobe_share: float = math.nan
     reason: str = ""
+    y_stderr: np.ndarray = None
+    trials: list = None
 
     def usable(self, max_chi2=None):
         """Whether the fit says the body under the highlight is a blend it explains (see the module docstring)."""
@@ -106,7 +113,8 @@ class BlendFit:
 
         return {"colours": int(self.colours), "chi2": num(self.chi2), "chi2_one_colour": num(self.chi2_one),
                 "pixels": int(self.pixels), "lobe_share": num(self.lobe_share), "reason": self.reason,
-                "y": [num(v) for v in np.atleast_1d(self.y)]}
+                "y": [num(v) for v in np.atleast_1d(self.y)],
+                "y_stderr": None if self.y_stderr is None else [num(v) for v in np.atleast_1d(self.y_stderr)]}
 
 
 def harmonic_basis(z, degree):
@@ -122,7 +130,8 @@ def harmonic_basis(z, degree):
 
 
 def _solve(A, B, M, sw, phi, C):
-    """Weighted least squares of m = A Σ_j (φ a_j) c_j + B y: returns (y, residual (N, K))."""
+    """Weighted least squares of m = A Σ_j (φ a_j) c_j + B y: returns (y, residual (N, K), y's covariance (K, K)
+    in noise-model variances)."""
     N, K = M.shape
     J, P = phi.shape[1], C.shape[0]
     X = np.empty((N, K, P * J + K))
@@ -132,7 +141,8 @@ def _solve(A, B, M, sw, phi, C):
     X[:, :, P * J:] = B[:, None, None] * np.eye(K)[None]
     Xw = (X * sw[:, :, None]).reshape(N * K, -1)
     sol, *_ = np.linalg.lstsq(Xw, (M * sw).ravel(), rcond=None)
-    return sol[P * J:], M - (X @ sol)
+    cov = np.linalg.pinv(Xw.T @ Xw)[P * J:, P * J:]
+    return sol[P * J:], M - (X @ sol), cov
 
 
 def _peak_lobe(B, positions):
@@ -170,7 +180,7 @@ def _window(B, positions, radius):
 
 
 def fit_blend_interface(A, B, M, variance, positions, y0, *, groups=None, radius=None, degree=None,
-                        interface_max=0.05):
+                        interface_max=0.05, colours=None):
     """Fit y with the body of the pixels round the highlight a harmonic mixture of a few colours (module docstring).
 
     Parameters
@@ -194,6 +204,8 @@ def fit_blend_interface(A, B, M, variance, positions, y0, *, groups=None, radius
         Degree of the harmonic weights (default :data:`BLEND_DEGREE`).
     interface_max : float
         Largest interface share of a pixel whose body values give the colours.
+    colours : int, optional
+        Use this number of colours instead of the one BIC chooses (for diagnostics).
 
     Returns
     -------
@@ -258,18 +270,28 @@ def fit_blend_interface(A, B, M, variance, positions, y0, *, groups=None, radius
     n_val = int(sel.sum()) * K
     best = None
     chi_one = math.nan
+    trials = []
     for P in range(1, K + 1):
-        y, res = _solve(A[sel], B[sel], M[sel], sw, phi, Vt[:P])
+        y, res, cov = _solve(A[sel], B[sel], M[sel], sw, phi, Vt[:P])
         chi = float(np.sum((res * sw) ** 2))
         n_par = P * phi.shape[1] + K
         if n_val < 4 * n_par:                               # too few values for this many colours
             break
         bic = chi + n_par * math.log(n_val)
+        chi2 = chi / max(n_val - n_par, 1)
         if P == 1:
-            chi_one = chi / max(n_val - n_par, 1)
-        if best is None or bic < best[0]:
-            best = (bic, P, y, chi / max(n_val - n_par, 1))
+            chi_one = chi2
+        y_se = np.sqrt(np.maximum(np.diag(cov), 0.0) * max(chi2, 1.0))
+        chi2_band = np.sum((res * sw) ** 2, axis=0) / max((n_val - n_par) / K, 1)
+        trials.append({"colours": P, "chi2": chi2, "bic": bic, "y": y, "y_stderr": y_se, "chi2_band": chi2_band})
+        if colours is not None:
+            if P == int(colours):
+                best = (bic, P, y, chi2, y_se)
+        elif best is None or bic < best[0]:
+            best = (bic, P, y, chi2, y_se)
     if best is None:
-        return BlendFit(nan, lobe_share=lobe_share, pixels=int(sel.sum()), reason="too few pixels in the window")
-    _, P, y, chi2 = best
-    return BlendFit(y, colours=P, chi2=chi2, chi2_one=chi_one, pixels=int(sel.sum()), lobe_share=lobe_share)
+        return BlendFit(nan, lobe_share=lobe_share, pixels=int(sel.sum()), reason="too few pixels in the window",
+                        trials=trials)
+    _, P, y, chi2, y_se = best
+    return BlendFit(y, colours=P, chi2=chi2, chi2_one=chi_one, pixels=int(sel.sum()), lobe_share=lobe_share,
+                    y_stderr=y_se, trials=trials)
