@@ -230,7 +230,6 @@ def fit_blend_interface(A, B, M, variance, positions, y0, *, groups=None, radius
     N, K = M.shape
     nan = np.full(K, np.nan)
     groups = np.zeros(N, int) if groups is None else np.asarray(groups, int)
-    J = 2 * degree + 1
     sel = np.zeros(N, bool)
     near = np.zeros(N, bool)
     z = np.zeros(N, complex)
@@ -262,6 +261,7 @@ def fit_blend_interface(A, B, M, variance, positions, y0, *, groups=None, radius
     _, _, Vt = np.linalg.svd(x[ring], full_matrices=False)
     # the weights' basis, one block of columns per capture
     basis = harmonic_basis(z[sel], degree)
+    J = basis.shape[1]
     gs = groups[sel]
     phi = np.zeros((int(sel.sum()), J * len(used)))
     for i, g in enumerate(used):
