@@ -179,7 +179,8 @@ def run(name, tmp, save=None):
             rA = 100 * _rel(_render(_with_E(p_on, _illum(p_on, E_t), cam), scene, cam, "A"), r_t, m)
             print(f"  P={t['colours']} χ² {t['chi2']:.2f} BIC {t['bic']:.0f}: "
                   + " ".join(f"{v:.3f}±{e:.3f}" for v, e in zip(q / q.mean(), t["y_stderr"] / y_true / q.mean()))
-                  + " | χ² " + " ".join(f"{v:.2f}" for v in t["chi2_band"]) + f" | E {ang:.2f}° | A {rA:.2f} %", flush=True)
+                  + " | χ² " + " ".join(f"{v:.2f}" for v in t["chi2_band"])
+                  + f" | E {ang:.2f}° | A {rA:.2f} %", flush=True)
     print("\nswaps (render under A, rel RMSE %):")
     p_off, p_on = est[False].params, est[True].params
     for label, q in (("on's texture+α, off's E and β", _with_E(p_on, p_off, cam)),
@@ -234,6 +235,12 @@ def main(argv=None):
     ap.add_argument("--cases", default="four-smooth-3,four-smooth-2,four-smooth")
     ap.add_argument("--save", default=None, help="write each case's render maps and estimates to DIR/NAME.npz")
     args = ap.parse_args(argv)
+    from bench_textures import CASES
+
+    known = [c[0] for c in CASES]
+    for name in args.cases.split(","):
+        if name not in known:
+            raise SystemExit(f"unknown case {name!r} (one of {', '.join(known)})")
     from reflectfit._variant import ensure_variant
 
     ensure_variant()
