@@ -29,17 +29,15 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-from look_printed_sphere import _object_rmse, _run, _spec, _texel_scores  # noqa: E402
+from look_printed_sphere import WL, _object_rmse, _run, _spec, _texel_scores, _write_truths  # noqa: E402
 
-from reflectfit.params import ModelParams, read_params, write_params  # noqa: E402
+from reflectfit.params import read_params  # noqa: E402
 from reflectfit.sensors import load_camera  # noqa: E402
 from reflectfit.spectra import GRID_NM, Spectrum  # noqa: E402
 from reflectfit.spectral import common as sc  # noqa: E402
-from reflectfit.textures import ReflectanceTexture  # noqa: E402
 
 SCENE = REPO / "scenes" / "painted_tile.xml"
 CAMERA = REPO / "scenes" / "cameras" / "alt_six_band.csv"
-WL = np.arange(380.0, 781.0, 10.0)
 
 
 def _truth(d):
@@ -58,14 +56,7 @@ def _truth(d):
     vals[np.abs(V - 0.2) < 0.006] = sd("VS14")
     E = np.exp(-0.5 * ((GRID_NM - 452.0) / 10.0) ** 2) + 0.75 * np.exp(-0.5 * ((GRID_NM - 590.0) / 55.0) ** 2)
     E = Spectrum(GRID_NM, E / E.max() * 60.0, name="warm white LED, 452 nm pump")
-    out = {}
-    for name, values in (("painted", vals), ("uniform", np.broadcast_to(sd("VS11"), vals.shape).copy())):
-        tex = ReflectanceTexture(WL, values)
-        tex.write(d / f"{name}_truth.exr")
-        write_params(d / f"{name}_truth.json", ModelParams(alpha=0.35, beta=3.0, gamma=0.1, n=1.5,
-                                                           reflectance=tex, illuminant=E))
-        out[name] = tex
-    return out
+    return _write_truths(d, (("painted", vals), ("uniform", np.broadcast_to(sd("VS11"), vals.shape).copy())), E)
 
 
 def main():

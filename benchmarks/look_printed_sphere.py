@@ -82,8 +82,15 @@ def _truth(d):
     E = np.interp(GRID_NM, np.arange(360, 831), colour.sd_blackbody(3300, colour.SpectralShape(360, 830, 1)).values)
     E = E * np.exp(-0.15 * ((GRID_NM - 470.0) / 90.0) ** 2)
     E = Spectrum(GRID_NM, E / np.interp(560.0, GRID_NM, E) * 60.0, name="3300 K behind a bluish filter")
+    return _write_truths(d, (("printed", np.flipud(vals)), ("uniform", np.broadcast_to(paper, vals.shape).copy())),
+                         E)
+
+
+def _write_truths(d, textures, E):
+    """Write ``NAME_truth.exr`` and ``NAME_truth.json`` (α 0.35, β 3, γ 0.1, n 1.5, illuminant ``E``) for each
+    (name, texture values (H, W, len(WL))) in ``textures``; returns {name: ReflectanceTexture}."""
     out = {}
-    for name, values in (("printed", np.flipud(vals)), ("uniform", np.broadcast_to(paper, vals.shape).copy())):
+    for name, values in textures:
         tex = ReflectanceTexture(WL, values)
         tex.write(d / f"{name}_truth.exr")
         write_params(d / f"{name}_truth.json", ModelParams(alpha=0.35, beta=3.0, gamma=0.1, n=1.5,
