@@ -20,7 +20,8 @@ def test_texture_size_beyond_memory_is_refused(monkeypatch):
     assert uot.texture_memory_bytes(side, side) <= 8 * 2 ** 30 < uot.texture_memory_bytes(side + 1, side + 1)
     # unknown memory: nothing refused on that ground
     monkeypatch.setattr(uot, "available_memory_bytes", lambda: None)
-    assert uot.check_options("textured", texture_size=(5000, 5000)) == ["--texture-size"]
+    with pytest.warns(UserWarning, match="about 82 GiB"):
+        assert uot.check_options("textured", texture_size=(5000, 5000)) == ["--texture-size"]
 
 
 def test_texture_size_refusal_through_the_command(monkeypatch, tmp_path, capsys):
@@ -41,3 +42,17 @@ def test_available_memory_is_read():
     """The machine's available memory is found (Linux /proc/meminfo or the physical memory), and is plausible."""
     have = uot.available_memory_bytes()
     assert have is None or 2 ** 26 < have < 2 ** 50
+
+
+def test_large_texture_size_is_warned_about(monkeypatch):
+    """A size that fits the memory but passes the 4 GiB budget is run, with a warning naming the memory."""
+    monkeypatch.setattr(uot, "available_memory_bytes", lambda: 64 * 2 ** 30)
+    gib = round(uot.texture_memory_bytes(2048, 2048) / 2 ** 30)
+    assert 8 <= gib <= 20                       # 1024² measured 3.0 GiB; four times the texels, an upper bound
+    with pytest.warns(UserWarning, match=rf"--texture-size 2048 2048: the estimate will need about {gib} GiB"):
+        assert uot.check_options("textured", texture_size=(2048, 2048)) == ["--texture-size"]
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        uot.check_options("textured", texture_size=(846, 550))      # the default size of the benchmark captures

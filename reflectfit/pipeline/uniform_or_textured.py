@@ -21,6 +21,8 @@ __all__ = ["estimate_object", "write_object_outputs", "check_options", "texture_
 TEXTURE_BYTES_PER_TEXEL = 3500
 #: Memory of a textured estimate besides its texels (bytes): the renderer, the capture and the uniform fit.
 TEXTURE_BASE_BYTES = 600 * 2 ** 20
+#: A ``--texture-size`` predicted to need more than this (the issue's 4 GiB budget) is warned about.
+TEXTURE_WARN_BYTES = 4 * 2 ** 30
 
 
 def texture_memory_bytes(width, height):
@@ -160,6 +162,12 @@ def check_options(kind, *, texture_size=None, materials=None, refine_texture=Non
                              f"{texture_size[0] * texture_size[1] / 1e6:.1f} M texels needs about {need / gib:.0f} GiB "
                              f"of memory and {have / gib:.0f} GiB is available; ask for at most about {side}×{side} "
                              "texels, or leave --texture-size out (the size then follows the capture's footprint)")
+        if need > TEXTURE_WARN_BYTES:
+            import warnings
+
+            warnings.warn(f"--texture-size {texture_size[0]} {texture_size[1]}: the estimate will need about "
+                          f"{need / 2 ** 30:.0f} GiB of memory and take minutes (the default size follows the "
+                          "capture's footprint)", stacklevel=2)
     if materials is not None and texture_size is not None and materials > texture_size[0] * texture_size[1]:
         raise InputError(f"--materials {materials}: more materials than the {texture_size[0] * texture_size[1]} "
                          "texels of --texture-size")
