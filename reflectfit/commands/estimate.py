@@ -129,7 +129,8 @@ def run(args):
     if args.full_well is not None and args.saturation is None:
         raise InputError("--full-well needs --saturation (the band value of the full well)")
     check_options(kind, texture_size=args.texture_size, materials=args.materials,
-                  refine_texture=args.refine_texture, refine_light=args.refine_light, sharp_edges=args.sharp_edges)
+                  refine_texture=args.refine_texture, refine_light=args.refine_light, sharp_edges=args.sharp_edges,
+                  warn=False)
     camera = load_camera(args.camera if args.camera is not None else manifest_camera_of(args.captures))
     given = None
     if args.illuminant is not None:

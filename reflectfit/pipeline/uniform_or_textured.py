@@ -131,9 +131,11 @@ def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None,
 
 
 def check_options(kind, *, texture_size=None, materials=None, refine_texture=None, refine_light=False,
-                  sharp_edges=None):
+                  sharp_edges=None, warn=True):
     """Refuse impossible combinations with a one-line :class:`InputError` (before anything is read or estimated);
-    returns the texture options given (their flags)."""
+    returns the texture options given (their flags). With ``warn``, a ``--texture-size`` predicted past
+    :data:`TEXTURE_WARN_BYTES` gets a warning (:func:`estimate_object` gives it; a caller that checks early passes
+    False so that it is not given twice)."""
     if kind not in KINDS:
         raise InputError(f"kind '{kind}': choose from {', '.join(KINDS)}")
     texture_options = [name for name, given in (("--texture-size", texture_size is not None),
@@ -162,12 +164,12 @@ def check_options(kind, *, texture_size=None, materials=None, refine_texture=Non
                              f"{texture_size[0] * texture_size[1] / 1e6:.1f} M texels needs about {need / gib:.0f} GiB "
                              f"of memory and {have / gib:.0f} GiB is available; ask for at most about {side}×{side} "
                              "texels, or leave --texture-size out (the size then follows the capture's footprint)")
-        if need > TEXTURE_WARN_BYTES:
+        if warn and need > TEXTURE_WARN_BYTES:
             import warnings
 
             warnings.warn(f"--texture-size {texture_size[0]} {texture_size[1]}: the estimate will need about "
                           f"{need / 2 ** 30:.0f} GiB of memory and take minutes (the default size follows the "
-                          "capture's footprint)", stacklevel=2)
+                          "capture's footprint)")
     if materials is not None and texture_size is not None and materials > texture_size[0] * texture_size[1]:
         raise InputError(f"--materials {materials}: more materials than the {texture_size[0] * texture_size[1]} "
                          "texels of --texture-size")
