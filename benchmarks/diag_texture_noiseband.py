@@ -152,6 +152,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="gradient-v,four-smooth,two-sharp")
     ap.add_argument("--no-estimate", action="store_true", help="only the renders' variances")
+    ap.add_argument("--bench", action="store_true",
+                    help="instead: bench_textures.py's metrics of each case from its capture rendered at 256 spp "
+                         f"(the bench) and at {HIGH_SPP} spp (same sensor noise model and seeds), alternating")
     args = ap.parse_args(argv)
     from bench_textures import CASES
 
@@ -160,6 +163,21 @@ def main(argv=None):
     bad = [n for n in names if n not in known]
     if bad:
         sys.exit(f"diag_texture_noiseband: unknown case(s) {', '.join(bad)}; known: {', '.join(sorted(known))}")
+    if args.bench:
+        from bench_textures import run_case
+
+        spec = {c[0]: c for c in CASES}
+        print("| case | capture spp | γ err % | E angle ° | ΔE00 median | ΔE00 p95 | new view % | new illuminant A % |")
+        print("|---|---|---|---|---|---|---|---|")
+        for n in names:
+            c = spec[n]
+            kw = {"scene_name": c[5]} if len(c) > 5 else {}
+            for spp in (256, HIGH_SPP):
+                with tempfile.TemporaryDirectory() as d:
+                    r = run_case(n, c[1], c[2], c[3], Path(d), spp=spp, **kw)[0]
+                print(f"| {n} | {spp} | {r['gamma_err_pct']:+.2f} | {r['E_angle_deg']:.2f} | {r['dE_median']:.2f} | "
+                      f"{r['dE_p95']:.2f} | {r['new_view_pct']:.2f} | {r['new_illuminant_pct']:.2f} |", flush=True)
+        return
     with tempfile.TemporaryDirectory() as d:
         for n in names:
             run(n, Path(d), estimate=not args.no_estimate)
