@@ -152,6 +152,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--cases", default="gradient-v,four-smooth,two-sharp")
     ap.add_argument("--no-estimate", action="store_true", help="only the renders' variances")
+    ap.add_argument("--per-band", action="store_true",
+                    help="with --bench: each case's bench capture (256 spp) estimated with texture.PER_BAND_NOISE "
+                         "off and on, alternating (an experiment)")
     ap.add_argument("--bench", action="store_true",
                     help="instead: bench_textures.py's metrics of each case from its capture rendered at 256 spp "
                          f"(the bench) and at {HIGH_SPP} spp (same sensor noise model and seeds), alternating")
@@ -172,10 +175,16 @@ def main(argv=None):
         for n in names:
             c = spec[n]
             kw = {"scene_name": c[5]} if len(c) > 5 else {}
-            for spp in (256, HIGH_SPP):
+            runs = [(256, False), (256, True)] if args.per_band else [(256, False), (HIGH_SPP, False)]
+            for spp, per_band in runs:
+                import reflectfit.pipeline.texture as T
+
+                T.PER_BAND_NOISE = per_band
                 with tempfile.TemporaryDirectory() as d:
                     r = run_case(n, c[1], c[2], c[3], Path(d), spp=spp, **kw)[0]
-                print(f"| {n} | {spp} | {r['gamma_err_pct']:+.2f} | {r['E_angle_deg']:.2f} | {r['dE_median']:.2f} | "
+                T.PER_BAND_NOISE = False
+                label = f"{spp}" + (" per-band noise" if per_band else "")
+                print(f"| {n} | {label} | {r['gamma_err_pct']:+.2f} | {r['E_angle_deg']:.2f} | {r['dE_median']:.2f} | "
                       f"{r['dE_p95']:.2f} | {r['new_view_pct']:.2f} | {r['new_illuminant_pct']:.2f} |", flush=True)
         return
     with tempfile.TemporaryDirectory() as d:

@@ -130,6 +130,11 @@ __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "d
 BLOCK_PX = 8
 #: Whether each segment's body values may vary linearly over it (a colour gradient) rather than be constant.
 AFFINE = True
+#: Experiment (off; benchmarks/RESULTS_textures.md, "Per-band noise of the bench captures"): fit the noise model
+#: var = a m + b per band instead of one (a, b) for all bands. Off: the sensor's own noise has one (a, b); the bench
+#: captures' band dependence is the render's Monte Carlo noise.
+PER_BAND_NOISE = False
+
 #: Whether the segment fit weights pixels by their inverse noise variance (noise model of step 4).
 WEIGHTED = False
 #: Alternations of (texels, y) after the segment fit (step 6b).
@@ -352,14 +357,22 @@ def _segment_solve(A, B, M, seg, w, D=None):
 
 
 def _noise_model(M, r, seg):
-    """Fit var(m) = a m + b to the binned median squared residuals (segments of ≥ 4 pixels, dof-corrected)."""
+    """Fit var(m) = a m + b to the binned median squared residuals (segments of ≥ 4 pixels, dof-corrected): one
+    (a, b) for all bands, or with :data:`PER_BAND_NOISE` one per band (arrays of shape (K,))."""
     counts = np.bincount(seg)
     n = counts[seg]
     use = n >= 4
     if use.sum() < 20:
         use = np.ones_like(use)
-    m = M[use].ravel()
-    r2 = (r[use] ** 2 * (n[use] / np.maximum(n[use] - 1, 1))[:, None]).ravel()
+    r2 = r[use] ** 2 * (n[use] / np.maximum(n[use] - 1, 1))[:, None]
+    if not PER_BAND_NOISE:
+        return _affine_variance(M[use].ravel(), r2.ravel())
+    ab = np.array([_affine_variance(M[use][:, k], r2[:, k]) for k in range(M.shape[1])])
+    return ab[:, 0], ab[:, 1]
+
+
+def _affine_variance(m, r2):
+    """(a, b) ≥ 0 of var = a m + b from values m and their squared residuals r2 (20 value bins, medians)."""
     edges = np.quantile(m, np.linspace(0, 1, 21))
     idx = np.clip(np.searchsorted(edges, m, side="right") - 1, 0, 19)
     mm, vv, ww = [], [], []
@@ -445,7 +458,10 @@ def _precision(M, noise):
     if not WEIGHTED:
         return np.ones(M.shape[0])
     a, b = noise
-    p = 1.0 / (a * np.maximum(M, 0).mean(axis=1) + b)
+    if np.ndim(a) == 0:
+        p = 1.0 / (a * np.maximum(M, 0).mean(axis=1) + b)
+    else:                                                            # per band (PER_BAND_NOISE)
+        p = 1.0 / np.mean(a * np.maximum(M, 0) + b, axis=1)
     return p / np.mean(p)
 
 
@@ -1159,7 +1175,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
 
     # highlights, θQ span, n ------------------------------------------------------------------------------------
     interface_signal = B * float(np.sum(y))
-    sig_noise = math.sqrt(camera.num_bands * (noise[0] * float(np.median(fit.M)) + noise[1]))
+    sig_noise = math.sqrt(float(np.sum(np.broadcast_to(noise[0] * float(np.median(fit.M)) + noise[1],
+                                                        (camera.num_bands,)))))
     hl = (interface_signal > 5.0 * sig_noise) & (interface_signal > 0.05 * A * np.maximum(xs.sum(1), 0))
     gamma_ok = int(hl.sum()) >= 5 and float(np.sum(y)) > 0
     highlight_fit = "blocks"
@@ -1350,7 +1367,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         "illuminant_determined": ill is not None and illuminant is None,
         "illuminant_source": "given" if illuminant is not None else ("estimated" if ill is not None else "assumed"),
         "illuminant_family": ill.family if ill is not None and illuminant is None else None,
-        "band_values_y": [float(v) for v in y], "noise_model": {"a": noise[0], "b": noise[1]},
+        "band_values_y": [float(v) for v in y], "noise_model": {"a": np.asarray(noise[0]).tolist(), "b": np.asarray(noise[1]).tolist()},
         "theta_q_span_deg": span, "highlight_pixels": int(hl.sum()), "highlight_fit": highlight_fit,
         "highlight_body_angle_deg": body_angle, "highlight_body_angle_block_deg": angle_blocks,
         "highlight_body_angle_level_deg": angle_level,
