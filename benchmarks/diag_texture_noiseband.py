@@ -16,6 +16,10 @@ also split into a part proportional to m (pixel-area sampling of the shading) an
 (relative noise, e.g. the wavelength sampling) by a per-band least-squares fit of var = c1 m + c2 m².
 
     python benchmarks/diag_texture_noiseband.py [--cases gradient-v,four-smooth,two-sharp] [--no-estimate]
+    python benchmarks/diag_texture_noiseband.py --bench [--per-band] [--cases ...]
+
+With ``--bench`` it prints bench_textures.py's metrics of each case from its capture at 256 spp and at 4096 spp
+(``--per-band``: the 256-spp capture with ``texture.PER_BAND_NOISE`` off and on), alternating.
 """
 
 import argparse
@@ -45,7 +49,8 @@ def wavelength_sampling_sd(camera, spp=256, pdf="srf"):
     ``pdf``: "srf" the sum of the camera's band sensitivities, "visible" sech²(0.0072 (λ − 538 nm)) over 360–830 nm.
     A model of the spectral Monte Carlo noise of the render, to compare with the measured relative part."""
     wl = np.linspace(360.0, 830.0, 4701)
-    S = np.array([np.interp(wl, camera.wavelengths_nm, s, left=0.0, right=0.0) for s in np.asarray(camera.sensitivities)])
+    S = np.array([np.interp(wl, camera.wavelengths_nm, s, left=0.0, right=0.0)
+                  for s in np.asarray(camera.sensitivities)])
     p = S.sum(0) if pdf == "srf" else 1.0 / np.cosh(0.0072 * (wl - 538.0)) ** 2
     p = p / np.trapezoid(p, wl)
     cdf = np.concatenate([[0.0], np.cumsum((p[1:] + p[:-1]) / 2 * np.diff(wl))])
