@@ -56,3 +56,28 @@ def test_large_texture_size_is_warned_about(monkeypatch):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         uot.check_options("textured", texture_size=(846, 550))      # the default size of the benchmark captures
+
+
+def test_undecided_texture_is_warned_about(monkeypatch):
+    """When the uniform fit leaves no body-dominated pixel to compare (its highlight covers the object: seen on a
+    flat painted disk under a broad highlight), the decision cannot be made; the uniform estimate then carries a
+    warning that says so and names --textured. With windows to judge, no such warning."""
+    from types import SimpleNamespace
+
+    import reflectfit.forward.scene as scene_mod
+    import reflectfit.pipeline.estimate as est_mod
+
+    def fake(windows):
+        def estimate(*args, **kwargs):
+            ev = {"textured": False, "share_differing": 0.0, "windows": windows}
+            return SimpleNamespace(params=SimpleNamespace(extra={"diagnostics": {"texture_evidence": ev}}),
+                                   warnings=[])
+        return estimate
+
+    monkeypatch.setattr(scene_mod, "has_uv", lambda s: True)
+    monkeypatch.setattr(est_mod, "estimate", fake(0))
+    result = uot.estimate_object([None], [None], None)
+    assert result.warnings and "could not tell whether the body colour varies" in result.warnings[0]
+    assert "--textured" in result.warnings[0]
+    monkeypatch.setattr(est_mod, "estimate", fake(500))
+    assert uot.estimate_object([None], [None], None).warnings == []

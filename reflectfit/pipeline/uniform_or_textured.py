@@ -105,6 +105,11 @@ def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None,
             notices.append(f"textured object: {evidence.describe()}; estimating a reflectance texture (--uniform "
                            "for one reflectance)")
         else:
+            ev = result.params.extra.get("diagnostics", {}).get("texture_evidence") if result.params.extra else None
+            if with_uv and kind == "auto" and isinstance(ev, dict) and int(ev.get("windows", 1)) == 0:
+                result.warnings.insert(0, "could not tell whether the body colour varies: the uniform fit's highlight "
+                                          "covers the whole object (no body-dominated pixels to compare), so one "
+                                          "reflectance was estimated; if the object is painted, run with --textured")
             if texture_options and with_uv:
                 result.warnings.insert(0, f"{texture_options[0]} not applied: the object is estimated as uniform "
                                           "(one reflectance; its body colour does not vary beyond the noise); give "
