@@ -81,14 +81,14 @@ CASES = [
     ("gradient-v", "gradient", ["blue sky", "orange"], 0.0, "dev"),
     ("three-saturated", "three", ["VS15", "VS8", "TCS12"], 0.0, "fresh"),
     ("cylinder-checker", "checker", ["red", "cyan", "neutral 5 (.70 D)"], 0.0, "dev", "painted_cylinder.xml"),
-    # smooth blends added (2026-12-17, fifth session) before a change to the interface colour under blends was
-    # judged on them: softnesses between the dev and held-out smooth cases, colours no case used; run once each
-    # with the change off and on.
-    ("stripes-smooth-2", "stripes", ["VS2", "VS9", "TCS05", "neutral 8 (.23 D)"], 0.05, "fresh"),
-    ("four-smooth-3", "four", ["VS12", "VS4", "TCS09", "yellow"], 0.04, "fresh"),
-    ("two-smooth-2", "two", ["VS1", "TCS10"], 0.05, "fresh"),
-    ("two-smooth", "two", ["purple", "VS13"], 0.06, "fresh"),
-    ("disc-smooth", "disc", ["VS5", "TCS11"], 0.04, "fresh"),
+    # smooth blends added (2026-12-17, fifth session) as fresh cases before step 6c (the interface colour under
+    # blends) was judged on them, run once each with 6c off and on; since then 6c's merge was decided on them and
+    # four-smooth-3 was used to diagnose it, so they are dev cases now.
+    ("stripes-smooth-2", "stripes", ["VS2", "VS9", "TCS05", "neutral 8 (.23 D)"], 0.05, "dev"),
+    ("four-smooth-3", "four", ["VS12", "VS4", "TCS09", "yellow"], 0.04, "dev"),
+    ("two-smooth-2", "two", ["VS1", "TCS10"], 0.05, "dev"),
+    ("two-smooth", "two", ["purple", "VS13"], 0.06, "dev"),
+    ("disc-smooth", "disc", ["VS5", "TCS11"], 0.04, "dev"),
 ]
 
 
@@ -195,6 +195,7 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
     from reflectfit.pipeline.texture_materials import apply_materials
     from reflectfit.sensors import default_camera
     from reflectfit.spectra import GRID_NM, named_illuminant
+    from reflectfit.spectral import common as sc
 
     cam = default_camera()
     scene = REPO / "scenes" / scene_name
@@ -266,9 +267,7 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
         mask = (t.seen >= 0.99) & (purity >= 0.999)
         de, _ = painted.texel_delta_e00(t, painted.truth_function(pattern, colours, softness=softness), mask)
         de_r, _ = painted.texel_delta_e00(t, painted.raster_truth_function(tex), mask)
-        vis = (GRID_NM >= 400) & (GRID_NM <= 700)
-        a, b = p.illuminant(GRID_NM)[vis], truth.illuminant(GRID_NM)[vis]
-        angle = float(np.degrees(np.arccos(np.clip(a @ b / np.linalg.norm(a) / np.linalg.norm(b), -1, 1))))
+        angle = sc.spectral_angle_deg(p.illuminant(GRID_NM), truth.illuminant(GRID_NM))
         out = {}
         for label, path, ill in views:
             r_est = render_bands(load_scene(path, cam, p, illuminant=E_for(p, ill)), spp=512, seed=5).astype(float)
