@@ -36,6 +36,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
+from reflectfit.spectral import common as sc  # noqa: E402
+
 
 def _render(p, path, cam, ill, beta=None):
     from reflectfit.forward import illuminant_for, load_scene, render_bands
@@ -52,8 +54,9 @@ def _render(p, path, cam, ill, beta=None):
 
 
 def _rel(a, b, m):
-    d = (a - b)[m]
-    return float(np.sqrt(np.mean(d ** 2)) / np.sqrt(np.mean(b[m] ** 2)))
+    from bench_textures import _rel_rmse
+
+    return _rel_rmse(a, b, m)
 
 
 def _share(a, b, m, part):
@@ -101,7 +104,6 @@ def run(name, tmp, save=None):
     m = r_t.sum(-1) > 0
     iface_share = (cap_t - capb_t).sum(-1) / np.maximum(cap_t.sum(-1), 1e-300)
     hl = iface_share >= 0.02
-    vis = (GRID_NM >= 400) & (GRID_NM <= 700)
     Et = truth.illuminant(GRID_NM)
     print(f"\n## {name}: {int(m.sum())} object pixels, highlight window {int((m & hl).sum())} pixels")
     ss = np.mean(r_t[m] ** 2, axis=0)
@@ -114,8 +116,7 @@ def run(name, tmp, save=None):
         rb = _render(p, scene, cam, "A", beta=0.0)
         rc = _render(p, scene, cam, None)
         E = p.illuminant(GRID_NM)
-        angle = float(np.degrees(np.arccos(np.clip(E[vis] @ Et[vis] / np.linalg.norm(E[vis]) /
-                                                   np.linalg.norm(Et[vis]), -1, 1))))
+        angle = sc.spectral_angle_deg(E, Et)
         bi = e.diagnostics.get("blend_interface") or {}
         row = {"6c": "on" if flag else "off", "E": angle, "A": 100 * _rel(r, r_t, m),
                "A_body": 100 * _rel(rb, rb_t, m), "A_iface": 100 * _rel(r - rb, r_t - rb_t, m) * float(
@@ -174,8 +175,7 @@ def run(name, tmp, save=None):
             q = t["y"] / y_true
             E_t = as_E(estimate_illuminant(np.maximum(t["y"], 0), cam).spectrum, p_on)
             Ev = E_t(GRID_NM)
-            ang = float(np.degrees(np.arccos(np.clip(Ev[vis] @ Et[vis] / np.linalg.norm(Ev[vis]) /
-                                                     np.linalg.norm(Et[vis]), -1, 1))))
+            ang = sc.spectral_angle_deg(Ev, Et)
             rA = 100 * _rel(_render(_with_E(p_on, _illum(p_on, E_t), cam), scene, cam, "A"), r_t, m)
             print(f"  P={t['colours']} χ² {t['chi2']:.2f} BIC {t['bic']:.0f}: "
                   + " ".join(f"{v:.3f}±{e:.3f}" for v, e in zip(q / q.mean(), t["y_stderr"] / y_true / q.mean()))

@@ -151,7 +151,9 @@ def main():
         d = Path(args.out or tmp).resolve()
         d.mkdir(parents=True, exist_ok=True)
         truths = _truth(d)
-        names = ["F420", "F465", "F515", "F565", "F615", "F665"]
+        from reflectfit.sensors import default_camera
+
+        names = list(default_camera().band_names)
         print("| object | γ err % | E angle ° | E white ΔE00 | ΔE00 inside regions median / p95 | ΔE00 all seen "
               "median / p95 | render under A, rel. RMSE over the object % | estimate s |")
         print("|---|---|---|---|---|---|---|---|")
