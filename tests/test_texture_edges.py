@@ -375,7 +375,7 @@ def test_three_colour_junction_beats_the_classical_texels():
         assert chosen is not None and chosen[0] == "junction", (seed, edge, junction[6])
         err = np.mean(np.abs(chosen[1] - s["own_true"]))
         err_cl = np.mean(np.abs(s["classical_own"] - s["own_true"]))
-        assert err <= 0.35 * err_cl, (seed, err, err_cl)
+        assert err <= 0.15 * err_cl, (seed, err, err_cl)          # measured 0.075-0.093 on seeds 0-2
 
 
 def test_two_colour_edge_is_unchanged_by_the_junction_model():

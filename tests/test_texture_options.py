@@ -40,8 +40,10 @@ def test_texture_size_refusal_through_the_command(monkeypatch, tmp_path, capsys)
 
 def test_available_memory_is_read():
     """The machine's available memory is found (Linux /proc/meminfo or the physical memory), and is plausible."""
+    import sys
+
     have = uot.available_memory_bytes()
-    assert have is None or 2 ** 26 < have < 2 ** 50
+    assert (have is None and sys.platform != "linux") or 2 ** 26 < have < 2 ** 50, have
 
 
 def test_large_texture_size_is_warned_about(monkeypatch):
