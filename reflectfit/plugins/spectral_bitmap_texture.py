@@ -164,6 +164,9 @@ def _read_for_plugin(path):
     modification and status-change times): ``estimate`` loads the scene of the same fitted texture several times for its output
     renders, and decoding a large multi-channel EXR costs about a second each time."""
     last = _LAST_READ[0]
+    from .._files import require_readable
+
+    require_readable(path, "image")           # a missing file: the one-line message, before stat
     key = _file_key(path)                      # taken before reading: a file replaced meanwhile is not kept
     if last is not None and last[0] == key:
         return last[1], last[2]
