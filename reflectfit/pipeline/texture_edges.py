@@ -86,6 +86,7 @@ boundaries are straight over 2·NEIGHBOURHOOD_TEXELS + 1 texels;
 the u seam is not wrapped in the neighbourhoods (texels next to it keep their classical values).
 """
 
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -865,6 +866,22 @@ def _junction_candidates():
     return np.array(rows)
 
 
+@functools.lru_cache(maxsize=4)
+def _junction_start_set(V):
+    """The candidates of :func:`_junction_candidates`, the vote box's texel offsets (Tv, 2) within ±``V`` and the
+    quadrant-membership matrix (4N, Tv) of every candidate: constant, so built once per vote radius (read-only)."""
+    cands = _junction_candidates()
+    gy, gx = np.mgrid[-V:V + 1, -V:V + 1]
+    pts = np.stack([gx.ravel(), gy.ravel()], axis=1).astype(float)
+    side1 = (pts[None, :, 0] * np.cos(cands[:, 0:1]) + pts[None, :, 1] * np.sin(cands[:, 0:1]) - cands[:, 1:2]) > 0
+    side2 = (pts[None, :, 0] * np.cos(cands[:, 2:3]) + pts[None, :, 1] * np.sin(cands[:, 2:3]) - cands[:, 3:4]) > 0
+    quad = 2 * side1.astype(int) + side2.astype(int)                                  # (N, Tv)
+    M = np.concatenate([(quad == k) for k in range(4)], axis=0).astype(float)          # (4N, Tv)
+    for a in (cands, pts, M):
+        a.setflags(write=False)
+    return cands, pts, M
+
+
 def _fit_junction_chunk(jobs, jjobs, x_pix, v_pix, q_sub):
     """Step 3c: two crossing ramps (θ₁, d₁, θ₂, d₂, w) with a colour per quadrant, per junction job, fitted to the
     pixels' body values in all bands (noise-weighted). The quadrants' colours and the start come from the
@@ -878,14 +895,7 @@ def _fit_junction_chunk(jobs, jjobs, x_pix, v_pix, q_sub):
     K = x_pix.shape[1]
     Lmax = max(len(Cs) for _, Cs, _, _ in jjobs)
     # the start: label votes of the classical texels around b, for every candidate geometry at once
-    cands = _junction_candidates()
-    V = JUNCTION_VOTE_RADIUS
-    gy, gx = np.mgrid[-V:V + 1, -V:V + 1]
-    pts = np.stack([gx.ravel(), gy.ravel()], axis=1).astype(float)
-    side1 = (pts[None, :, 0] * np.cos(cands[:, 0:1]) + pts[None, :, 1] * np.sin(cands[:, 0:1]) - cands[:, 1:2]) > 0
-    side2 = (pts[None, :, 0] * np.cos(cands[:, 2:3]) + pts[None, :, 1] * np.sin(cands[:, 2:3]) - cands[:, 3:4]) > 0
-    quad = 2 * side1.astype(int) + side2.astype(int)                                  # (N, Tv)
-    M = np.concatenate([(quad == k) for k in range(4)], axis=0).astype(float)          # (4N, Tv)
+    cands, pts, M = _junction_start_set(JUNCTION_VOTE_RADIUS)
     onehot = np.zeros((pts.shape[0], nb, Lmax))
     for j, (_, _, _, vote) in enumerate(jjobs):
         okv = vote >= 0
