@@ -159,6 +159,13 @@ HIGHLIGHT_FIT = "blocks"
 #: on checker-3), 10.9° and 12.1° on two small captures whose highlight straddles a chromatic body; on the
 #: four-colour blend with a grey (four-smooth-2) 7.3–10.5° by the block fit but ≤ 5° by the level fit.
 NEUTRAL_BODY_DEG = 5.0
+#: Tail probability of the χ² test (over the bands, in units of the pixel noise) by which two neighbouring pixels
+#: count as one body colour when regions are grown for the region fit of the highlight (step 2c).
+REGION_EDGE_P = 1e-3
+#: The region fit (step 2c) decides only if the median squared residual per value of the pixels in its regions
+#: of at least REGION_MIN_PIXELS pixels is at most this many noise variances (the block fit's noise model).
+REGION_MAX_CHI2 = 2.0
+REGION_MIN_PIXELS = 20
 #: Robust reweightings of the level fit of the highlight (step 2b), as for the block fit.
 LEVEL_ITERATIONS = 2
 #: Colour clusters tried by k-means before merging.
@@ -317,13 +324,15 @@ def _relabel(ids):
     return inv.ravel()
 
 
-def _segment_solve(A, B, M, seg, w, D=None):
+def _segment_solve(A, B, M, seg, w, D=None, *, info=None):
     """Weighted least squares of m = A x_seg + B y per band, x eliminated in closed form (Schur complement).
 
     With ``D`` (N, 2) — pixel offsets from the segment's centre — each segment's body values are affine in them,
     x_p = x_s + D_p g_s (a colour gradient), eliminated the same way with 3×3 normal matrices.
 
-    Returns (x at each pixel (N, K), y (K,), residual (N, K), x per segment (S, K))."""
+    Returns (x at each pixel (N, K), y (K,), residual (N, K), x per segment (S, K)). With ``info`` (a dict) its
+    ``"y"`` is set to the weighted Σ B² left once the segments' bodies are eliminated (the Schur complement, y's
+    precision per unit noise variance), and ``"total"`` to Σ w B²."""
     nseg = int(seg.max()) + 1
     K = M.shape[1]
     cols = [A] if D is None else [A, A * D[:, 0], A * D[:, 1]]
@@ -348,6 +357,8 @@ def _segment_solve(A, B, M, seg, w, D=None):
     inv[empty] = 0.0
     iFB = np.einsum("spq,sq->sp", inv, FtB)                              # (S, P)
     den = float(np.sum(w * B * B) - np.sum(FtB * iFB))
+    if info is not None:
+        info["y"], info["total"] = den, float(np.sum(w * B * B))
     num = (w * B) @ M - np.einsum("sp,spk->k", iFB, FtM)
     y = num / den if den > 1e-12 * max(float(np.sum(w * B * B)), 1e-300) else np.zeros(K)
     coef = np.einsum("spq,sqk->spk", inv, FtM - FtB[:, :, None] * y[None, None, :])   # (S, P, K)
@@ -510,6 +521,94 @@ def _level_fit(fit, lit, noise, *, gamma0, n0, fit_n=False, warm=None):
     finally:
         fit.D = D
     return gamma, n, x, y, r, B, seg, w
+
+
+def _region_segments(geometry, rows, M, A, noise, lit):
+    """Regions of one body colour, found from the image without a colour model (step 2c): 4-neighbour pixels are
+    joined when their log body ratios log(m/A) agree within noise (χ² over the bands below its
+    :data:`REGION_EDGE_P` tail), except where either pixel lies on a colour edge (its two neighbours along a row or
+    column disagree by that test: a pixel that mixes two colours); the regions are the connected components.
+
+    A highlight wider than a few pixels changes m/A by much less than noise from one pixel to the next, so it stays
+    inside its region, while a colour boundary, however like its neighbour's colour, cuts it; the pixels on the
+    boundary become regions of their own, which carry no weight in the fit. Returns labels (N,) over the
+    concatenated captures' fitted pixels."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.stats import chi2
+
+    K = M.shape[1]
+    thr = float(chi2.isf(REGION_EDGE_P, K))
+    floor = 1e-6 * max(float(np.max(np.abs(M))), 1e-300)
+    x = np.maximum(M, floor) / np.maximum(A, 1e-300)[:, None]
+    X = np.log(x)
+    V = (noise[0] * np.maximum(M, 0) + noise[1]) / np.maximum(M, floor) ** 2        # var of log m = var of log x
+    labels = np.empty(M.shape[0], np.int64)
+    start, base = 0, 0
+    for g, rr in zip(geometry, rows):
+        n = rr.size
+        sl = slice(start, start + n)
+        idx = -np.ones((g.height, g.width), np.int64)
+        px = g.pixels[rr]
+        idx[px[:, 0], px[:, 1]] = np.where(lit[sl], np.arange(n), -1)
+        Xc, Vc = X[sl], V[sl]
+
+        def agree(a, b):
+            ok = (a >= 0) & (b >= 0)
+            d2 = np.full(a.shape, np.inf)
+            d2[ok] = np.sum((Xc[a[ok]] - Xc[b[ok]]) ** 2 / (Vc[a[ok]] + Vc[b[ok]]), axis=1)
+            return d2 < thr
+
+        edge = np.zeros(n, bool)
+        for di, dj in ((0, 1), (1, 0)):
+            a, c, b = (idx[:g.height - 2 * di, :g.width - 2 * dj], idx[di:g.height - di, dj:g.width - dj],
+                       idx[2 * di:, 2 * dj:])
+            bad = ~agree(a, b) & (a >= 0) & (b >= 0) & (c >= 0)
+            edge[c[bad]] = True
+        I, J = [], []
+        for di, dj in ((0, 1), (1, 0)):
+            a, b = idx[:g.height - di, :g.width - dj], idx[di:, dj:]
+            keep = agree(a, b)
+            a, b = a[keep], b[keep]
+            keep = ~edge[a] & ~edge[b]
+            I.append(a[keep])
+            J.append(b[keep])
+        I, J = np.concatenate(I), np.concatenate(J)
+        graph = coo_matrix((np.ones(I.size), (I, J)), shape=(n, n))
+        count, lab = connected_components(graph, directed=False)
+        labels[sl] = lab + base
+        start, base = start + n, base + count
+    return _relabel(labels)
+
+
+def _region_fit(fit, lit, noise, geometry, rows, *, gamma0, n0, fit_n=False, warm=None):
+    """The highlight over regions of one body colour (step 2c, :func:`_region_segments`), each with one constant
+    x; γ and y by the same variable projection with robust weights (:data:`LEVEL_ITERATIONS`). On a flat object the
+    lobe is broad (≈ 100 pixels on a 256×192 capture of a tile, against ≈ 20 on a sphere): an 8-pixel block's affine
+    body then takes nearly all of it, while a region sees the lobe against its own body outside it.
+
+    Returns (γ, n, x (N, K), y (K,), r (N, K), B (N,), seg (N,), w (N,), information, χ²) with ``information``
+    the share of the lobe's Σ w B² left once the regions' bodies are eliminated (:func:`_segment_solve`'s
+    ``info``) and χ² the median squared residual per value, in units of ``noise`` (the block fit's noise model:
+    the region fit's own would absorb its misfit), of the pixels in regions of at least
+    :data:`REGION_MIN_PIXELS`."""
+    seg = _region_segments(geometry, rows, fit.M, fit.A, noise, lit)
+    D, fit.D = fit.D, None
+    try:
+        w = lit.astype(float)
+        gamma = warm
+        for _ in range(LEVEL_ITERATIONS):
+            gamma, n, x, y, r, B = fit.fit(seg, w, gamma0=gamma0, n0=n0, fit_n=fit_n, warm=gamma)
+            nz = _noise_model(fit.M[w > 0], r[w > 0], seg[w > 0])
+            w = lit * _robust_weights(r, fit.M, seg, nz) * _precision(fit.M, nz)
+        info = {}
+        _segment_solve(fit.A, B, fit.M, seg, w, None, info=info)
+    finally:
+        fit.D = D
+    z2 = np.mean(r ** 2 / (noise[0] * np.maximum(fit.M, 0) + noise[1]), axis=1)
+    big = lit & (np.bincount(seg)[seg] >= REGION_MIN_PIXELS)
+    chi2 = float(np.median(z2[big])) if big.any() else math.inf
+    return gamma, n, x, y, r, B, seg, w, info["y"] / max(info["total"], 1e-300), chi2
 
 
 # -- colours ---------------------------------------------------------------------------------------------------
@@ -1197,7 +1296,29 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     angle_blocks = _angle(xs, y, hl) if gamma_ok else math.nan
     angle_level = body_angle = math.nan
     level = None
-    if not gamma_ok or HIGHLIGHT_FIT == "level" or not angle_blocks > NEUTRAL_BODY_DEG:
+
+    # step 2c: the highlight over regions of one body colour; it decides when its rigid bodies explain the regions'
+    # pixels (median χ² per value at most REGION_MAX_CHI2 noise variances) and leave more of the lobe's Σ B² to y
+    # than the blocks' affine bodies do (a broad lobe, as on a flat object, which the blocks take)
+    info = {}
+    _segment_solve(A, B, fit.M, seg, w, fit.D, info=info)
+    info_blocks = info["y"] / max(info["total"], 1e-300) if gamma_ok else 0.0
+    info_regions = chi2_regions = math.nan
+    region = None
+    if HIGHLIGHT_FIT in ("blocks", "regions"):
+        region = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0)
+        gr, nr, xr, yr, rr_, Br, seg_r, w_r, info_regions, chi2_regions = region
+        signal_r = Br * float(np.sum(yr))
+        hl_r = (signal_r > 5.0 * sig_noise) & (signal_r > 0.05 * A * np.maximum(xr.sum(1), 0))
+        if int(hl_r.sum()) >= 5 and float(np.sum(yr)) > 0 and (HIGHLIGHT_FIT == "regions" or (
+                chi2_regions <= REGION_MAX_CHI2 and info_regions > info_blocks)):
+            gamma, n, xs, y, r, B, hl, gamma_ok = gr, nr, xr, yr, rr_, Br, hl_r, True
+            highlight_fit = "regions"
+        else:
+            region = None
+    if region is not None:
+        body_angle = _angle(xs, y, hl)
+    elif not gamma_ok or HIGHLIGHT_FIT == "level" or not angle_blocks > NEUTRAL_BODY_DEG:
         level = _level_fit(fit, lit, noise, gamma0=gamma0, n0=n0, warm=None)
         gl, nl, xl, yl, rl, Bl, seg_l, w_l = level
         signal_l = Bl * float(np.sum(yl))
@@ -1220,7 +1341,10 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     span = float(np.degrees(np.nanmax(np.concatenate(tq)) - np.nanmin(np.concatenate(tq)))) if tq else 0.0
     n_ok = False
     if gamma_ok and span >= MIN_THETA_Q_SPAN_DEG:
-        if level is not None:
+        if region is not None:
+            g2, n2, xs2, y2, r2, B2, seg_r, w_r, _, _ = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0,
+                                                                 n0=n0, fit_n=True, warm=gamma)
+        elif level is not None:
             g2, n2, xs2, y2, r2, B2, seg_l, w_l = _level_fit(fit, lit, noise, gamma0=gamma0, n0=n0, fit_n=True,
                                                               warm=gamma)
         else:
@@ -1237,7 +1361,10 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         gamma, n = gamma0, n0
         B = fit.B(gamma, n)
         y = np.zeros(camera.num_bands)
-    if level is not None:                        # the level fit's segments, weights and constant bodies
+    if region is not None:                       # the region fit's segments, weights and constant bodies
+        seg_g, w_g, D, fit.D = seg_r, w_r, fit.D, None
+        n_coef = (int(seg_g.max()) + 1) * camera.num_bands
+    elif level is not None:                      # the level fit's segments, weights and constant bodies
         seg_g, w_g, D, fit.D = seg_l, w_l, fit.D, None
         n_coef = (int(seg_g.max()) + 1) * camera.num_bands
     else:
@@ -1265,9 +1392,12 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     footprints = [_Footprints(g, rr[u], size) for g, rr, u in zip(geometry, rows, sel_c)]
     vs = [np.maximum(var_x[offsets[c]:offsets[c + 1]][u], 1e-300) for c, u in enumerate(sel_c)]
     blend = None
+    # the region fit's y (step 2c) already has each region's own body under the lobe: steps 6b and 6c, which
+    # predict the body under the highlight from the texels around it for the block fit's y, are not run after it
+    rigid_y = highlight_fit == "regions"
     for it in range(Y_ITERATIONS + 1):
-        last = it == Y_ITERATIONS or not gamma_ok
-        if last and gamma_ok and BLEND_INTERFACE:
+        last = it == Y_ITERATIONS or not gamma_ok or rigid_y
+        if last and gamma_ok and BLEND_INTERFACE and not rigid_y:
             # step 6c: y with the body under the highlight a harmonic blend of the colours round it, when the
             # evidence says it is a blend that model explains (.texture_blend)
             capture_of = np.repeat(np.arange(len(rows)), np.diff(offsets))
@@ -1372,6 +1502,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         "theta_q_span_deg": span, "highlight_pixels": int(hl.sum()), "highlight_fit": highlight_fit,
         "highlight_body_angle_deg": body_angle, "highlight_body_angle_block_deg": angle_blocks,
         "highlight_body_angle_level_deg": angle_level,
+        "highlight_information": {"blocks": info_blocks, "regions": info_regions, "regions_chi2": chi2_regions},
         "gamma_assumed_rad": float(gamma0), "n_assumed": float(n0),
         "saturation": None if saturation is None else float(saturation),
         "regions": [rg.counts() for rg in regions], "captures": names, "scenes": [s.path for s in loaded],
