@@ -262,3 +262,32 @@ def test_no_highlight_textured_says_how_to_give_the_illuminant(tmp_path):
     assert est.diagnostics["illuminant_source"] == "given" and est.params.beta == 0.0
     assert _e_angle_deg(est, truth) < 0.1
     assert not any("illuminant's spectrum is not determined" in w for w in est.warnings), est.warnings
+
+
+def test_flat_object_highlight_is_found_over_regions(tmp_path):
+    """A flat painted tile (scenes/painted_tile.xml at 128×96, a checker of three colours): its highlight is far
+    wider than a block, so the blocks' affine bodies take it; the region fit (step 2c) sees it against each
+    region's own body and decides. Measured 2026-12-17 (seeds 3, 4, 5): γ +0.50, +0.04, +0.28 %, E 0.78, 0.93,
+    1.75° (main's level fit, seed 3: γ +0.05 %, E 1.44°; on the 256×192 dev tiles it was off by 4–12 % in γ). The
+    bounds: the issue's 2 % on γ, and E within 2.5° (the spread over seeds of this 128-spp capture's estimate)."""
+    from reflectfit import painted
+    from reflectfit.forward import simulate
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.sensors import default_camera
+
+    text = (REPO / "scenes" / "painted_tile.xml").read_text() \
+        .replace('name="width" value="256"', 'name="width" value="128"') \
+        .replace('name="height" value="192"', 'name="height" value="96"')
+    scene = tmp_path / "tile.xml"
+    scene.write_text(text)
+    tex, _ = painted.painted_texture("checker", ["red", "cyan", "neutral 5 (.70 D)"], size=(256, 256))
+    truth = painted.textured_params(tmp_path / "truth_reflectance.exr", tex)
+    cap, _, info = simulate(scene, default_camera(), truth, spp=128, seed=3, full_well=8000, read_noise=3)
+    est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"], sharp_edges=False)
+    d = est.diagnostics
+    g_err = est.params.gamma / truth.gamma - 1
+    print("flat tile:", d["highlight_fit"], d["highlight_information"], f"γ {100 * g_err:+.2f} %",
+          f"E {_e_angle_deg(est, truth):.2f}°")
+    assert d["highlight_fit"] == "regions", d["highlight_fit"]
+    assert abs(g_err) <= 0.02, g_err
+    assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)
