@@ -113,6 +113,18 @@ def test_render_gradient_wrt_texture_coefficients_matches_finite_difference(two_
     assert np.allclose(data, coef.values(zr), rtol=0, atol=1e-5)
 
 
+def test_refine_texture_without_boundary_texels_keeps_the_classical_texture(two_sharp, monkeypatch):
+    """A texture with no colour boundary (a smooth blend: the bench's gradient-v) has no texel to refine; the
+    classical texture is kept, not accepted, with 0 refined texels (Dr.Jit had raised on the empty index)."""
+    from reflectfit.pipeline import texture_refine as TR
+    from reflectfit.sensors import default_camera
+
+    cap, est, _ = two_sharp
+    monkeypatch.setattr(TR, "boundary_texels", lambda x, v, seen: np.zeros(seen.shape, bool))
+    res = TR.refine_texture(est, [cap], default_camera(), iterations=2)
+    assert res.texture is est.params.reflectance and not res.accepted and res.refined_texels == 0
+
+
 def test_refine_texture_needs_a_texture(tmp_path):
     """--refine-texture with --uniform, or with --materials: one line on stderr, exit 2, and nothing written."""
     scene = REPO / "scenes" / "painted_sphere.xml"

@@ -577,6 +577,11 @@ def refine_texture(estimate, captures, camera, *, iterations=DEFAULT_ITERATIONS,
         well_seen = np.asarray(tex0.seen) >= SEEN_MIN
         active = (boundary_texels(estimate.texel_x, estimate.texel_var, seen_mask) if boundary_only
                   else seen_mask) & well_seen
+        if not active.any():                    # no colour boundary (a smooth blend, one colour): keep the classical
+            result.seconds = time.perf_counter() - t_start
+            if progress:
+                progress(1.0, "no boundary texel to refine (kept the classical texture)")
+            return result
         M = _band_operator(estimate, camera, basis, tex0.wavelengths_nm)
         coef = _Coefficients(tex0, basis, active, M, estimate.texel_var)
         n_fit = sum(t.n_fit for t in targets)
