@@ -199,25 +199,32 @@ def _e_angle_deg(est, truth):
 
 
 @pytest.mark.slow
-def test_highlight_on_a_neutral_body_is_found_by_its_level(tmp_path):
+def test_highlight_on_a_neutral_body_is_found_by_its_level(tmp_path, monkeypatch):
     """The highlight on a neutral white body (the fresh case lines-thin at 256×192: "white 9.5" background, thin
     purplish-blue lines, one through the highlight): the block fit's affine bodies follow the wide lobe, the
     highlight has the body's colour, and the block fit alone found no highlight there (γ assumed, +25 %, E the
     scene's flat light, 7.9°; 2026-12-17); the level fit (pipeline/texture.py, step 2b) must decide. Measured with
-    it on this capture: γ +0.78 %, E 1.35°, body angle 2.2° (the bench's capture of the case: −0.21 %, 1.14°).
+    it on this capture: γ +0.78 %, E 1.33°, body angle 2.2° (the bench's capture of the case: −0.21 %, 1.14°).
+    Since the region fit (step 2c) it decides here, the block fit having found no highlight: γ +0.43 %, E 0.54°;
+    the level fit is checked with the region fit switched off.
     Bounds: γ within the issue's 2 %, E within 3° (about twice the measured values, far below the 7.9° of the
     failure). At 128×96 the block fit reports a false highlight on this pattern (γ +649 %), which the neutral test
     of both fits does not catch; that size is left to the bench's record."""
-    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.pipeline import texture as T
     from reflectfit.sensors import default_camera
 
     cap, scene, truth, info = _sized_capture(tmp_path, (256, 192), "lines", ["white 9.5 (.05 D)", "purplish blue"])
-    est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"], sharp_edges=False)
-    d = est.diagnostics
-    assert d["highlight_fit"] == "level" and d["highlight_body_angle_deg"] <= 5.0, d
-    assert est.params.determined["gamma"] and d["illuminant_source"] == "estimated", est.warnings
-    assert abs(est.params.gamma / truth.gamma - 1) <= 0.02, est.params.gamma
-    assert _e_angle_deg(est, truth) <= 3.0, _e_angle_deg(est, truth)
+    for region_fit, decides in ((False, "level"), (True, "regions")):
+        monkeypatch.setattr(T, "REGION_FIT", region_fit)
+        est = T.estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"], sharp_edges=False)
+        d = est.diagnostics
+        print(decides, f"γ {100 * (est.params.gamma / truth.gamma - 1):+.2f} %", f"E {_e_angle_deg(est, truth):.2f}°")
+        assert d["highlight_fit"] == decides, d["highlight_fit"]
+        if decides == "level":
+            assert d["highlight_body_angle_deg"] <= 5.0, d
+        assert est.params.determined["gamma"] and d["illuminant_source"] == "estimated", est.warnings
+        assert abs(est.params.gamma / truth.gamma - 1) <= 0.02, est.params.gamma
+        assert _e_angle_deg(est, truth) <= 3.0, _e_angle_deg(est, truth)
 
 
 @pytest.mark.slow
@@ -267,9 +274,9 @@ def test_no_highlight_textured_says_how_to_give_the_illuminant(tmp_path):
 def test_flat_object_highlight_is_found_over_regions(tmp_path):
     """A flat painted tile (scenes/painted_tile.xml at 128×96, a checker of three colours): its highlight is far
     wider than a block, so the blocks' affine bodies take it; the region fit (step 2c) sees it against each
-    region's own body and decides. Measured 2026-12-17 (seeds 3, 4, 5): γ +0.50, +0.04, +0.28 %, E 0.78, 0.93,
-    1.75° (main's level fit, seed 3: γ +0.05 %, E 1.44°; on the 256×192 dev tiles it was off by 4–12 % in γ). The
-    bounds: the issue's 2 % on γ, and E within 2.5° (the spread over seeds of this 128-spp capture's estimate)."""
+    region's own body and decides. Measured 2026-12-17 (seeds 3, 4, 5): γ +0.58, +0.18, +0.21 %, E 1.02, 0.46,
+    1.23° (the level fit before step 2c, seed 3: γ +0.05 %, E 1.44°; on the 256×192 dev tiles and disks it was
+    off by 4–24 % in γ). The bounds: the issue's 2 % on γ, and E within 2.5° (twice the largest over the seeds)."""
     from reflectfit import painted
     from reflectfit.forward import simulate
     from reflectfit.pipeline.texture import estimate_texture
@@ -286,7 +293,7 @@ def test_flat_object_highlight_is_found_over_regions(tmp_path):
     est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"], sharp_edges=False)
     d = est.diagnostics
     g_err = est.params.gamma / truth.gamma - 1
-    print("flat tile:", d["highlight_fit"], d["highlight_information"], f"γ {100 * g_err:+.2f} %",
+    print("flat tile:", d["highlight_fit"], d["highlight_regions"], f"γ {100 * g_err:+.2f} %",
           f"E {_e_angle_deg(est, truth):.2f}°")
     assert d["highlight_fit"] == "regions", d["highlight_fit"]
     assert abs(g_err) <= 0.02, g_err

@@ -121,7 +121,8 @@ from .texture_fill import choose_fill, fill_unseen
 
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for",
            "BLOCK_PX", "AFFINE", "WEIGHTED",
-           "HIGHLIGHT_FIT", "NEUTRAL_BODY_DEG", "LEVEL_ITERATIONS",
+           "HIGHLIGHT_FIT", "NEUTRAL_BODY_DEG", "LEVEL_ITERATIONS", "REGION_FIT", "REGION_EDGE_P", "REGION_MAX_CHI2",
+           "REGION_MIN_PIXELS", "REGION_SE_RATIO", "REGION_AGREE_SIGMA",
            "Y_ITERATIONS", "BLEND_INTERFACE", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2",
            "DENOISE_HALF_WIDTH", "DENOISE_FLOOR", "DENOISE_INTERFACE_MAX", "SPECTRAL_CENTRES",
            "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
@@ -159,13 +160,21 @@ HIGHLIGHT_FIT = "blocks"
 #: on checker-3), 10.9° and 12.1° on two small captures whose highlight straddles a chromatic body; on the
 #: four-colour blend with a grey (four-smooth-2) 7.3–10.5° by the block fit but ≤ 5° by the level fit.
 NEUTRAL_BODY_DEG = 5.0
+#: Whether the region fit of the highlight (step 2c) is tried (with :data:`HIGHLIGHT_FIT` ``"blocks"``).
+REGION_FIT = True
 #: Tail probability of the χ² test (over the bands, in units of the pixel noise) by which two neighbouring pixels
 #: count as one body colour when regions are grown for the region fit of the highlight (step 2c).
-REGION_EDGE_P = 1e-3
+REGION_EDGE_P = 1e-6
 #: The region fit (step 2c) decides only if the median squared residual per value of the pixels in its regions
 #: of at least REGION_MIN_PIXELS pixels is at most this many noise variances (the block fit's noise model).
 REGION_MAX_CHI2 = 2.0
 REGION_MIN_PIXELS = 20
+#: The region fit decides only if γ's standard error is this many times smaller than the block fit's (its rigid
+#: bodies' error is not in its standard error: on the bench's spheres the two are within a factor 2.3, and there
+#: the block fit's γ and y are as good or better; on the flat dev tiles and disks the ratio is 60 or more).
+REGION_SE_RATIO = 3.0
+#: … and only if its γ and the block fit's differ by at most this many standard errors (of the difference of log γ).
+REGION_AGREE_SIGMA = 4.0
 #: Robust reweightings of the level fit of the highlight (step 2b), as for the block fit.
 LEVEL_ITERATIONS = 2
 #: Colour clusters tried by k-means before merging.
@@ -324,15 +333,13 @@ def _relabel(ids):
     return inv.ravel()
 
 
-def _segment_solve(A, B, M, seg, w, D=None, *, info=None):
+def _segment_solve(A, B, M, seg, w, D=None):
     """Weighted least squares of m = A x_seg + B y per band, x eliminated in closed form (Schur complement).
 
     With ``D`` (N, 2) — pixel offsets from the segment's centre — each segment's body values are affine in them,
     x_p = x_s + D_p g_s (a colour gradient), eliminated the same way with 3×3 normal matrices.
 
-    Returns (x at each pixel (N, K), y (K,), residual (N, K), x per segment (S, K)). With ``info`` (a dict) its
-    ``"y"`` is set to the weighted Σ B² left once the segments' bodies are eliminated (the Schur complement, y's
-    precision per unit noise variance), and ``"total"`` to Σ w B²."""
+    Returns (x at each pixel (N, K), y (K,), residual (N, K), x per segment (S, K))."""
     nseg = int(seg.max()) + 1
     K = M.shape[1]
     cols = [A] if D is None else [A, A * D[:, 0], A * D[:, 1]]
@@ -357,8 +364,6 @@ def _segment_solve(A, B, M, seg, w, D=None, *, info=None):
     inv[empty] = 0.0
     iFB = np.einsum("spq,sq->sp", inv, FtB)                              # (S, P)
     den = float(np.sum(w * B * B) - np.sum(FtB * iFB))
-    if info is not None:
-        info["y"], info["total"] = den, float(np.sum(w * B * B))
     num = (w * B) @ M - np.einsum("sp,spk->k", iFB, FtM)
     y = num / den if den > 1e-12 * max(float(np.sum(w * B * B)), 1e-300) else np.zeros(K)
     coef = np.einsum("spq,sqk->spk", inv, FtM - FtB[:, :, None] * y[None, None, :])   # (S, P, K)
@@ -488,6 +493,14 @@ def _gamma_stderr(fit, seg, w, gamma, n, sigma2):
     return gamma * math.sqrt(sigma2 / curv)
 
 
+def _gamma_rel_se(fit, seg, w, r, gamma, n, per_segment):
+    """γ's relative standard error (:func:`_gamma_stderr`) with σ̂² the weighted residual variance per value,
+    ``per_segment`` body coefficients per segment and band (1 constant, 3 affine)."""
+    dof = max(r.size - (int(seg.max()) + 1) * per_segment * r.shape[1], 1)
+    sigma2 = float(np.sum(w[:, None] * r ** 2) / dof)
+    return _gamma_stderr(fit, seg, w, gamma, n, sigma2) / gamma
+
+
 def _level_fit(fit, lit, noise, *, gamma0, n0, fit_n=False, warm=None):
     """The highlight as a level excess over a rigid body model (step 2b): segments are the pixels' chromaticity
     clusters over the whole surface (log of the raw body ratio m/A minus its mean over bands, so that the brighter
@@ -540,9 +553,8 @@ def _region_segments(geometry, rows, M, A, noise, lit):
     K = M.shape[1]
     thr = float(chi2.isf(REGION_EDGE_P, K))
     floor = 1e-6 * max(float(np.max(np.abs(M))), 1e-300)
-    x = np.maximum(M, floor) / np.maximum(A, 1e-300)[:, None]
-    X = np.log(x)
-    V = (noise[0] * np.maximum(M, 0) + noise[1]) / np.maximum(M, floor) ** 2        # var of log m = var of log x
+    X = np.log(np.maximum(M, floor) / np.maximum(A, 1e-300)[:, None])
+    V = (noise[0] * np.maximum(M, 0) + noise[1]) / np.maximum(M, floor) ** 2          # var of log m = of log x
     labels = np.empty(M.shape[0], np.int64)
     start, base = 0, 0
     for g, rr in zip(geometry, rows):
@@ -552,6 +564,14 @@ def _region_segments(geometry, rows, M, A, noise, lit):
         px = g.pixels[rr]
         idx[px[:, 0], px[:, 1]] = np.where(lit[sl], np.arange(n), -1)
         Xc, Vc = X[sl], V[sl]
+        # each band's noise scale calibrated on the neighbour differences themselves (most pairs lie inside one
+        # region: the median of their squared differences in noise units is that of χ²₁, 0.4549, when the noise
+        # model is right; a render's Monte Carlo noise or a band the model misses is absorbed here)
+        pairs = [(idx[:g.height - di, :g.width - dj], idx[di:, dj:]) for di, dj in ((0, 1), (1, 0))]
+        diffs = np.concatenate([(Xc[a[ok]] - Xc[b[ok]]) ** 2 / (Vc[a[ok]] + Vc[b[ok]])
+                                for a, b in pairs for ok in [(a >= 0) & (b >= 0)]], axis=0)
+        calib = np.maximum(np.median(diffs, axis=0) / 0.4549, 1.0) if diffs.shape[0] >= 20 else np.ones(K)
+        Vc = Vc * calib[None, :]
 
         def agree(a, b):
             ok = (a >= 0) & (b >= 0)
@@ -587,28 +607,25 @@ def _region_fit(fit, lit, noise, geometry, rows, *, gamma0, n0, fit_n=False, war
     lobe is broad (≈ 100 pixels on a 256×192 capture of a tile, against ≈ 20 on a sphere): an 8-pixel block's affine
     body then takes nearly all of it, while a region sees the lobe against its own body outside it.
 
-    Returns (γ, n, x (N, K), y (K,), r (N, K), B (N,), seg (N,), w (N,), information, χ²) with ``information``
-    the share of the lobe's Σ w B² left once the regions' bodies are eliminated (:func:`_segment_solve`'s
-    ``info``) and χ² the median squared residual per value, in units of ``noise`` (the block fit's noise model:
-    the region fit's own would absorb its misfit), of the pixels in regions of at least
-    :data:`REGION_MIN_PIXELS`."""
-    seg = _region_segments(geometry, rows, fit.M, fit.A, noise, lit)
+    Returns (γ, n, x (N, K), y (K,), r (N, K), B (N,), seg (N,), w (N,), χ², γ's relative standard error) with χ²
+    the median squared residual per value, in units of ``noise`` (the block fit's noise model: the region fit's
+    own would absorb its misfit), of the pixels in regions of at least :data:`REGION_MIN_PIXELS`."""
     D, fit.D = fit.D, None
     try:
-        w = lit.astype(float)
         gamma = warm
+        seg = _region_segments(geometry, rows, fit.M, fit.A, noise, lit)
+        w = lit.astype(float)
         for _ in range(LEVEL_ITERATIONS):
             gamma, n, x, y, r, B = fit.fit(seg, w, gamma0=gamma0, n0=n0, fit_n=fit_n, warm=gamma)
             nz = _noise_model(fit.M[w > 0], r[w > 0], seg[w > 0])
             w = lit * _robust_weights(r, fit.M, seg, nz) * _precision(fit.M, nz)
-        info = {}
-        _segment_solve(fit.A, B, fit.M, seg, w, None, info=info)
+        rel_se = _gamma_rel_se(fit, seg, w, r, gamma, n, 1)
     finally:
         fit.D = D
     z2 = np.mean(r ** 2 / (noise[0] * np.maximum(fit.M, 0) + noise[1]), axis=1)
     big = lit & (np.bincount(seg)[seg] >= REGION_MIN_PIXELS)
     chi2 = float(np.median(z2[big])) if big.any() else math.inf
-    return gamma, n, x, y, r, B, seg, w, info["y"] / max(info["total"], 1e-300), chi2
+    return gamma, n, x, y, r, B, seg, w, chi2, rel_se
 
 
 # -- colours ---------------------------------------------------------------------------------------------------
@@ -652,6 +669,19 @@ def _merge(centres, counts, sigma):
     for g, members in enumerate(groups):
         mapping[members] = g
     return np.array(c), mapping
+
+
+def _body_clusters(M, A, B, y, noise, lit):
+    """Colour clusters (:func:`_colour_clusters`) of the pixels' dichromatic body values x_p = (m_p − B_p y)/A_p,
+    k-means on the lit pixels of the brighter 70 % of A whose signal is less than half interface (step 3).
+    Returns (centres (C, K) in log units, labels (N,))."""
+    xp = (M - B[:, None] * y[None, :]) / np.maximum(A, 1e-300)[:, None]
+    var_x = (noise[0] * np.maximum(M, 0) + noise[1]) / np.maximum(A, 1e-300)[:, None] ** 2
+    logx = np.log(np.maximum(xp, 1e-6 * np.max(np.abs(xp))))
+    sig = np.sqrt(var_x) / np.maximum(np.abs(xp), 1e-300)
+    bright = lit & (A >= np.quantile(A[lit], 0.3)) & (B * y.sum() < 0.5 * A * np.maximum(xp.sum(1), 0))
+    sigma_log = np.median(sig[bright], axis=0) if bright.any() else np.median(sig, axis=0)
+    return _colour_clusters(logx, np.maximum(sigma_log, 1e-4), bright & lit)
 
 
 def _colour_clusters(logx, sigma_log, bright):
@@ -1255,13 +1285,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     labels = None
     centres = None
     for it in range(2):                                              # blocks ∩ colours
-        xp = (fit.M - B[:, None] * y[None, :]) / np.maximum(A, 1e-300)[:, None]
-        var_x = (noise[0] * np.maximum(fit.M, 0) + noise[1]) / np.maximum(A, 1e-300)[:, None] ** 2
-        logx = np.log(np.maximum(xp, 1e-6 * np.max(np.abs(xp))))
-        sig = np.sqrt(var_x) / np.maximum(np.abs(xp), 1e-300)
-        bright = lit & (A >= np.quantile(A[lit], 0.3)) & (B * y.sum() < 0.5 * A * np.maximum(xp.sum(1), 0))
-        sigma_log = np.median(sig[bright], axis=0) if bright.any() else np.median(sig, axis=0)
-        centres, labels = _colour_clusters(logx, np.maximum(sigma_log, 1e-4), bright & lit)
+        centres, labels = _body_clusters(fit.M, A, B, y, noise, lit)
         seg = _relabel(blocks * (MAX_COLOURS + 1) + labels)
         if AFFINE:
             fit.set_offsets(pixels, seg)
@@ -1297,25 +1321,33 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     angle_level = body_angle = math.nan
     level = None
 
-    # step 2c: the highlight over regions of one body colour; it decides when its rigid bodies explain the regions'
-    # pixels (median χ² per value at most REGION_MAX_CHI2 noise variances) and leave more of the lobe's Σ B² to y
-    # than the blocks' affine bodies do (a broad lobe, as on a flat object, which the blocks take)
-    info = {}
-    _segment_solve(A, B, fit.M, seg, w, fit.D, info=info)
-    info_blocks = info["y"] / max(info["total"], 1e-300) if gamma_ok else 0.0
-    info_regions = chi2_regions = math.nan
+    # step 2c: the highlight over regions of one body colour. It decides when its rigid bodies explain the regions'
+    # pixels (median χ² per value at most REGION_MAX_CHI2 noise variances) and either the blocks found no highlight
+    # or it determines γ REGION_SE_RATIO times better than they do (a broad lobe, as on a flat object, which the
+    # blocks' affine bodies take) with a γ that agrees with theirs within REGION_AGREE_SIGMA standard errors (a
+    # disagreement says one body model is wrong, and the blocks' is the one that follows a blend)
+    se_blocks = _gamma_rel_se(fit, seg, w, r, gamma, n, 3 if AFFINE else 1) if gamma_ok else math.inf
+    se_regions = chi2_regions = gamma_regions = z_regions = math.nan
+    gamma_blocks = float(gamma) if gamma_ok else None
     region = None
-    if HIGHLIGHT_FIT in ("blocks", "regions"):
+    if HIGHLIGHT_FIT == "regions" or (HIGHLIGHT_FIT == "blocks" and REGION_FIT):
         region = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0)
-        gr, nr, xr, yr, rr_, Br, seg_r, w_r, info_regions, chi2_regions = region
+        gamma_regions, nr, xr, yr, rr_, Br, seg_r, w_r, chi2_regions, se_regions = region
         signal_r = Br * float(np.sum(yr))
         hl_r = (signal_r > 5.0 * sig_noise) & (signal_r > 0.05 * A * np.maximum(xr.sum(1), 0))
+        if gamma_ok:                             # the two γ's difference in their standard errors
+            z_regions = abs(math.log(gamma_regions / gamma)) / math.hypot(se_blocks, se_regions)
+        better = not gamma_ok or (REGION_SE_RATIO * se_regions < se_blocks and z_regions <= REGION_AGREE_SIGMA)
         if int(hl_r.sum()) >= 5 and float(np.sum(yr)) > 0 and (HIGHLIGHT_FIT == "regions" or (
-                chi2_regions <= REGION_MAX_CHI2 and info_regions > info_blocks)):
-            gamma, n, xs, y, r, B, hl, gamma_ok = gr, nr, xr, yr, rr_, Br, hl_r, True
+                chi2_regions <= REGION_MAX_CHI2 and better)):
+            gamma, n, xs, y, r, B, hl, gamma_ok = gamma_regions, nr, xr, yr, rr_, Br, hl_r, True
             highlight_fit = "regions"
         else:
             region = None
+    region_summary = {"gamma_blocks": gamma_blocks,
+                      "gamma_regions": gamma_regions, "gamma_rel_se_blocks": se_blocks,
+                      "gamma_rel_se_regions": se_regions, "regions_chi2": chi2_regions,
+                      "gamma_difference_sigma": z_regions}
     if region is not None:
         body_angle = _angle(xs, y, hl)
     elif not gamma_ok or HIGHLIGHT_FIT == "level" or not angle_blocks > NEUTRAL_BODY_DEG:
@@ -1502,7 +1534,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         "theta_q_span_deg": span, "highlight_pixels": int(hl.sum()), "highlight_fit": highlight_fit,
         "highlight_body_angle_deg": body_angle, "highlight_body_angle_block_deg": angle_blocks,
         "highlight_body_angle_level_deg": angle_level,
-        "highlight_information": {"blocks": info_blocks, "regions": info_regions, "regions_chi2": chi2_regions},
+        "highlight_regions": region_summary,
         "gamma_assumed_rad": float(gamma0), "n_assumed": float(n0),
         "saturation": None if saturation is None else float(saturation),
         "regions": [rg.counts() for rg in regions], "captures": names, "scenes": [s.path for s in loaded],
