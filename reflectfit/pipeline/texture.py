@@ -28,6 +28,17 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    when the block fit finds no highlight or the body under the highlight is neutral (band-space angle to y at
    most :data:`NEUTRAL_BODY_DEG` by both fits: the level fit's constant bodies are biased on a smooth blend and
    alone would call it neutral).
+   2c. **region fit** — the same fit with one constant body per *region*: connected pixels whose log body ratios
+   log(m/A) agree with their neighbours' within noise (a χ² test over the bands at tail :data:`REGION_EDGE_P`,
+   each band's noise scale calibrated on the neighbour differences themselves), pixels on a colour edge (whose two
+   neighbours along a row or column disagree) cut out (:func:`_region_segments`, :func:`_region_fit`). A lobe
+   much wider than a block — a flat object's, ≈ 100 pixels on a 256×192 tile — changes m/A little from pixel to
+   pixel and stays inside its region, which sees it against its own body outside it; the blocks' affine bodies
+   take such a lobe whole. It decides when its bodies explain the regions (median χ² per value at most
+   :data:`REGION_MAX_CHI2` in the block fit's noise model; a smooth blend inside a region fails this) and either
+   the block fit found no highlight, or its γ's standard error is :data:`REGION_SE_RATIO` times smaller than the
+   block fit's and the two γ agree within :data:`REGION_AGREE_SIGMA` standard errors. Its y then stands: steps 6b
+   and 6c, which correct the block fit's y, are not run after it.
 3. **body colours** — with (γ, n, y) fixed, every pixel's body band values are x_p = (m_p − B_p y)/A_p: the
    dichromatic separation with the shared illuminant colour, which also holds for highlights on any body colour.
    Pixels are clustered by log x_p (k-means, :data:`MAX_COLOURS` clusters, then clusters closer than
@@ -148,10 +159,11 @@ BLEND_INTERFACE = True
 #: raise the texels' ΔE00 95th percentile (0.2–1.3 → 1.1–2.1), and on 96×72 captures the median too (two colours:
 #: 0.55 → 1.13): it amplifies the texels' noise, which the denoising's noise model does not know.
 DECONV_ITERATIONS = 0
-#: Where γ and y come from: ``"blocks"`` — the block/colour segment fit (step 2), and the level fit (step 2b)
-#: when that finds no highlight or the body under the highlight is neutral (:data:`NEUTRAL_BODY_DEG`);
-#: ``"level"`` — the level fit whenever it finds one (on a chromatic body its y is biased: the lobe's pixels
-#: of a coloured body leave its chromaticity cluster).
+#: Where γ and y come from: ``"blocks"`` — the block/colour segment fit (step 2), the region fit (step 2c) when
+#: it passes its tests, and otherwise the level fit (step 2b) when the block fit finds no highlight or the body
+#: under the highlight is neutral (:data:`NEUTRAL_BODY_DEG`); ``"level"`` — the level fit whenever it finds one
+#: (on a chromatic body its y is biased: the lobe's pixels of a coloured body leave its chromaticity cluster);
+#: ``"regions"`` — the region fit whenever it finds one.
 HIGHLIGHT_FIT = "blocks"
 #: Band-space angle (degrees) between the body under the highlight and the highlight's colour y at or below
 #: which the body counts as neutral and the level fit decides — by both fits' bodies and y when the block fit
