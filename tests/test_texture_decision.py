@@ -19,7 +19,7 @@ X = np.array([0.2, 0.3, 0.5, 0.6, 0.55, 0.4])      # body band values of the dom
 Y = np.full(6, 0.8)                                 # interface band values
 
 
-def _fit(colour_of, *, rel_noise=(0.02,) * 6, seed=0, level=None, log_noise=False):
+def _fit(colour_of, *, rel_noise=(0.02,) * 6, seed=0, level=None, log_noise=False, broad=False):
     """values, fit, geometry, rows, shapes for the disc; ``colour_of(i, j)`` gives a pixel's body colour."""
     rng = np.random.default_rng(seed)
     ii, jj = np.mgrid[0:N, 0:N]
@@ -29,6 +29,8 @@ def _fit(colour_of, *, rel_noise=(0.02,) * 6, seed=0, level=None, log_noise=Fals
     nz = np.sqrt(1.0 - r2[inside])
     A = np.clip(0.3 + 0.7 * nz * (0.6 + 0.4 * (jj[inside] / N)), 0, None)
     B = 2.0 * np.exp(-((ii[inside] - 20) ** 2 + (jj[inside] - 40) ** 2) / 8.0)
+    if broad:                                       # a flat object's lobe: 20–50 % of the body everywhere
+        B = A * X.sum() / Y.sum() * (0.2 + 0.3 * np.exp(-r2[inside]))
     xs = np.array([colour_of(i, j) for i, j in pix])
     truth = A[:, None] * xs + B[:, None] * Y[None, :]
     if level is not None:
@@ -92,6 +94,19 @@ def test_a_difference_within_the_noise_is_not_significant():
         ev = TD.texture_evidence(*_fit(lambda i, j: other if j < N // 2 else X, rel_noise=(noise,) * 6,
                                        log_noise=True))
         assert ev.textured and ev.share > 0.3, ev
+
+
+@pytest.mark.parametrize("painted", [False, True])
+def test_a_highlight_over_the_whole_object_is_tested_where_the_body_dominates(painted):
+    """The fitted interface is 20–50 % of the body on every pixel (a flat tile under a light near the camera), so
+    no pixel passes the 5 % bound: the test is made again up to an interface equal to the body, and tells two
+    colours 14 % apart in chromaticity from one (before, no window was tested and the object was called uniform;
+    the interface dilutes the difference, here to 9–12 %: the 8 % of the last test becomes 5–6 %, at the
+    threshold)."""
+    other = X * np.array([1.2, 1.1, 1.0, 0.9, 0.85, 0.8])
+    ev = TD.texture_evidence(*_fit(lambda i, j: other if painted and j < N // 2 else X, broad=True))
+    assert ev.interface_share_max == TD.FALLBACK_INTERFACE_SHARE and ev.windows > 1000, ev
+    assert ev.textured == painted and (0.3 < ev.share < 0.7 if painted else ev.share == 0.0), ev
 
 
 def test_too_few_pixels_say_uniform_with_no_windows():

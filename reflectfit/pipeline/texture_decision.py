@@ -21,6 +21,11 @@ neither the terminator nor an imperfectly fitted highlight enters):
    over bands) above :data:`LEVEL_LOG_DIFF` in magnitude;
 4. **textured** when more than :data:`MIN_SHARE` of the windows differ.
 
+When no window is left (the uniform fit's highlight covers the whole object, as on a flat tile or disk under a
+light near the camera), the test is made again on the pixels whose fitted interface is at most
+:data:`FALLBACK_INTERFACE_SHARE` of their body; a uniform object's fit explains those pixels too, a painted one's
+body variation shows there at half its contrast or more.
+
 The level threshold is high because a light stated off its true position leaves a smooth level error in the
 uniform fit's shading (a point light stated 10 % of its distance off: level deviation 0.22 at the 97th
 percentile, chromatic 0.010; benchmarks/RESULTS_textures.md), while a print on a paint (black on white) differs by
@@ -39,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["TextureEvidence", "texture_evidence", "WINDOW_PX", "CHROMA_LOG_DIFF", "LEVEL_LOG_DIFF", "MIN_SHARE",
-           "SIGNIFICANCE", "MIN_BODY_SHARE", "MAX_INTERFACE_SHARE"]
+           "SIGNIFICANCE", "MIN_BODY_SHARE", "MAX_INTERFACE_SHARE", "FALLBACK_INTERFACE_SHARE"]
 
 #: Side of the averaging window (pixels of the fitted image; a binned fit's bins).
 WINDOW_PX = 5
@@ -60,6 +65,9 @@ MODE_STEPS = 5
 MIN_BODY_SHARE = 0.25
 #: Pixels whose fitted interface signal exceeds this share of their body signal are left out (the highlight).
 MAX_INTERFACE_SHARE = 0.05
+#: When that leaves no window (the uniform fit's highlight covers the object: a flat object under a light near the
+#: camera), the test is made again on the pixels whose interface is at most this share of their body.
+FALLBACK_INTERFACE_SHARE = 1.0
 
 
 @dataclass
@@ -78,6 +86,9 @@ class TextureEvidence:
         97th percentiles of the windows' chromatic and (absolute) level deviations (log units).
     noise : list of float
         Per band, the pixel noise σ_k of log m (pooled over captures).
+    interface_share_max : float
+        The largest fitted interface share of the body a tested pixel had: :data:`MAX_INTERFACE_SHARE`, or
+        :data:`FALLBACK_INTERFACE_SHARE` when no window could be tested with it.
     """
 
     textured: bool
@@ -86,11 +97,13 @@ class TextureEvidence:
     chroma_p97: float
     level_p97: float
     noise: list
+    interface_share_max: float = MAX_INTERFACE_SHARE
 
     def to_json(self):
         return {"textured": bool(self.textured), "share_differing": float(self.share), "windows": int(self.windows),
                 "chroma_log_p97": float(self.chroma_p97), "level_log_p97": float(self.level_p97),
                 "pixel_noise_log": [float(v) for v in self.noise],
+                "interface_share_max": float(self.interface_share_max),
                 "rule": {"window_px": WINDOW_PX, "chroma_log_diff": CHROMA_LOG_DIFF,
                          "level_log_diff": LEVEL_LOG_DIFF, "min_share": MIN_SHARE, "significance": SIGNIFICANCE}}
 
@@ -98,7 +111,8 @@ class TextureEvidence:
     def from_json(cls, d):
         """The evidence from its :meth:`to_json` form (params.json's ``diagnostics["texture_evidence"]``)."""
         return cls(bool(d["textured"]), float(d["share_differing"]), int(d["windows"]), float(d["chroma_log_p97"]),
-                   float(d["level_log_p97"]), [float(v) for v in d["pixel_noise_log"]])
+                   float(d["level_log_p97"]), [float(v) for v in d["pixel_noise_log"]],
+                   float(d.get("interface_share_max", MAX_INTERFACE_SHARE)))
 
     def describe(self):
         """One line for the command's output and the report."""
@@ -107,8 +121,9 @@ class TextureEvidence:
                 f"the noise; textured above {100 * MIN_SHARE:.0f} %)")
 
 
-def _log_ratio_images(values, fit, geometry, rows, shapes):
-    """Per capture, an (H, W, K) image of log(m / model) on the body-dominated pixels (NaN elsewhere)."""
+def _log_ratio_images(values, fit, geometry, rows, shapes, max_interface=MAX_INTERFACE_SHARE):
+    """Per capture, an (H, W, K) image of log(m / model) on the body-dominated pixels (NaN elsewhere): the fitted
+    interface at most ``max_interface`` of the body."""
     images = []
     for c, (v, g, rr, shape) in enumerate(zip(values, geometry, rows, shapes)):
         v = np.asarray(v, np.float64)
@@ -116,7 +131,7 @@ def _log_ratio_images(values, fit, geometry, rows, shapes):
         pred = A[:, None] * fit.x[None, :] + B[:, None] * fit.y[None, :]
         body = A * float(np.sum(fit.x))
         ok = (A >= MIN_BODY_SHARE * float(np.max(A, initial=0.0))) & (A > 0)
-        ok &= B * float(np.sum(fit.y)) <= MAX_INTERFACE_SHARE * body
+        ok &= B * float(np.sum(fit.y)) <= max_interface * body
         ok &= np.all(v > 0, axis=1) & np.all(pred > 0, axis=1)
         img = np.full((shape[0], shape[1], v.shape[1]), np.nan)
         pix = g.pixels[rr][ok]
@@ -170,11 +185,22 @@ def texture_evidence(values, fit, geometry, rows, shapes):
     -------
     TextureEvidence
     """
+    K = len(fit.x)
+    evidence = _evidence(_log_ratio_images(values, fit, geometry, rows, shapes), K)
+    if evidence.windows == 0:
+        # the fitted highlight covers the object (a flat one under a light near the camera): test the pixels where
+        # the body is at least as strong as the interface
+        images = _log_ratio_images(values, fit, geometry, rows, shapes, max_interface=FALLBACK_INTERFACE_SHARE)
+        evidence = _evidence(images, K)
+        evidence.interface_share_max = FALLBACK_INTERFACE_SHARE
+    return evidence
+
+
+def _evidence(images, K):
+    """:func:`texture_evidence` on the log-ratio images."""
     from scipy import ndimage
     from scipy.stats import chi2
 
-    images = _log_ratio_images(values, fit, geometry, rows, shapes)
-    K = len(fit.x)
     diffs = []
     for img in images:
         for d in (img[:, 1:] - img[:, :-1], img[1:] - img[:-1]):
