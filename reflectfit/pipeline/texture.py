@@ -37,8 +37,7 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    take such a lobe whole. It decides when its bodies explain the regions (median χ² per value at most
    :data:`REGION_MAX_CHI2` in the block fit's noise model; a smooth blend inside a region fails this) and either
    the block fit found no highlight, or its γ's standard error is :data:`REGION_SE_RATIO` times smaller than the
-   block fit's and the two γ agree within :data:`REGION_AGREE_SIGMA` standard errors. Its y then stands: steps 6b
-   and 6c, which correct the block fit's y, are not run after it.
+   block fit's. Its y then stands: steps 6b and 6c, which correct the block fit's y, are not run after it.
 3. **body colours** — with (γ, n, y) fixed, every pixel's body band values are x_p = (m_p − B_p y)/A_p: the
    dichromatic separation with the shared illuminant colour, which also holds for highlights on any body colour.
    Pixels are clustered by log x_p (k-means, :data:`MAX_COLOURS` clusters, then clusters closer than
@@ -133,7 +132,7 @@ from .texture_fill import choose_fill, fill_unseen
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for",
            "BLOCK_PX", "AFFINE", "WEIGHTED",
            "HIGHLIGHT_FIT", "NEUTRAL_BODY_DEG", "LEVEL_ITERATIONS", "REGION_FIT", "REGION_EDGE_P", "REGION_MAX_CHI2",
-           "REGION_MIN_PIXELS", "REGION_SE_RATIO", "REGION_AGREE_SIGMA",
+           "REGION_MIN_PIXELS", "REGION_SE_RATIO",
            "Y_ITERATIONS", "BLEND_INTERFACE", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2",
            "DENOISE_HALF_WIDTH", "DENOISE_FLOOR", "DENOISE_INTERFACE_MAX", "SPECTRAL_CENTRES",
            "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
@@ -181,12 +180,11 @@ REGION_EDGE_P = 1e-6
 #: of at least REGION_MIN_PIXELS pixels is at most this many noise variances (the block fit's noise model).
 REGION_MAX_CHI2 = 2.0
 REGION_MIN_PIXELS = 20
-#: The region fit decides only if γ's standard error is this many times smaller than the block fit's (its rigid
-#: bodies' error is not in its standard error: on the bench's spheres the two are within a factor 2.3, and there
-#: the block fit's γ and y are as good or better; on the flat dev tiles and disks the ratio is 60 or more).
+#: The region fit decides only if γ's standard error is this many times smaller than the block fit's, when the
+#: block fit found a highlight (its rigid bodies' error is not in its standard error). On the bench's spheres
+#: where both fits pass, the ratio is 0.3–3.4, and 9.3 on checker-3, whose block fit's γ is 7 % off; on the flat
+#: dev cases with a block highlight, 5–65.
 REGION_SE_RATIO = 3.0
-#: … and only if its γ and the block fit's differ by at most this many standard errors (of the difference of log γ).
-REGION_AGREE_SIGMA = 4.0
 #: Robust reweightings of the level fit of the highlight (step 2b), as for the block fit.
 LEVEL_ITERATIONS = 2
 #: Colour clusters tried by k-means before merging.
@@ -548,7 +546,7 @@ def _level_fit(fit, lit, noise, *, gamma0, n0, fit_n=False, warm=None):
     return gamma, n, x, y, r, B, seg, w
 
 
-def _region_segments(geometry, rows, M, A, noise, lit):
+def _region_segments(geometry, rows, X, V, lit):
     """Regions of one body colour, found from the image without a colour model (step 2c): 4-neighbour pixels are
     joined when their log body ratios log(m/A) agree within noise (χ² over the bands below its
     :data:`REGION_EDGE_P` tail), except where either pixel lies on a colour edge (its two neighbours along a row or
@@ -556,18 +554,18 @@ def _region_segments(geometry, rows, M, A, noise, lit):
 
     A highlight wider than a few pixels changes m/A by much less than noise from one pixel to the next, so it stays
     inside its region, while a colour boundary, however like its neighbour's colour, cuts it; the pixels on the
-    boundary become regions of their own, which carry no weight in the fit. Returns labels (N,) over the
-    concatenated captures' fitted pixels."""
+    boundary become regions of their own, which carry no weight in the fit. ``X`` (N, K) are the log body ratios
+    of the concatenated captures' fitted pixels (``rows`` of each capture's ``geometry``, which gives ``pixels``,
+    ``height`` and ``width``), ``V`` (N, K) or (K,) their noise variances, ``lit`` (N,) the pixels that take part.
+    Returns labels (N,)."""
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import connected_components
     from scipy.stats import chi2
 
-    K = M.shape[1]
+    K = X.shape[1]
     thr = float(chi2.isf(REGION_EDGE_P, K))
-    floor = 1e-6 * max(float(np.max(np.abs(M))), 1e-300)
-    X = np.log(np.maximum(M, floor) / np.maximum(A, 1e-300)[:, None])
-    V = (noise[0] * np.maximum(M, 0) + noise[1]) / np.maximum(M, floor) ** 2          # var of log m = of log x
-    labels = np.empty(M.shape[0], np.int64)
+    V = np.broadcast_to(V, X.shape)
+    labels = np.empty(X.shape[0], np.int64)
     start, base = 0, 0
     for g, rr in zip(geometry, rows):
         n = rr.size
@@ -625,7 +623,10 @@ def _region_fit(fit, lit, noise, geometry, rows, *, gamma0, n0, fit_n=False, war
     D, fit.D = fit.D, None
     try:
         gamma = warm
-        seg = _region_segments(geometry, rows, fit.M, fit.A, noise, lit)
+        floor = 1e-6 * max(float(np.max(np.abs(fit.M))), 1e-300)
+        X = np.log(np.maximum(fit.M, floor) / np.maximum(fit.A, 1e-300)[:, None])
+        V = (noise[0] * np.maximum(fit.M, 0) + noise[1]) / np.maximum(fit.M, floor) ** 2     # var of log m
+        seg = _region_segments(geometry, rows, X, V, lit)
         w = lit.astype(float)
         for _ in range(LEVEL_ITERATIONS):
             gamma, n, x, y, r, B = fit.fit(seg, w, gamma0=gamma0, n0=n0, fit_n=fit_n, warm=gamma)
@@ -1333,13 +1334,13 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     angle_level = body_angle = math.nan
     level = None
 
-    # step 2c: the highlight over regions of one body colour. It decides when its rigid bodies explain the regions'
-    # pixels (median χ² per value at most REGION_MAX_CHI2 noise variances) and either the blocks found no highlight
-    # or it determines γ REGION_SE_RATIO times better than they do (a broad lobe, as on a flat object, which the
-    # blocks' affine bodies take) with a γ that agrees with theirs within REGION_AGREE_SIGMA standard errors (a
-    # disagreement says one body model is wrong, and the blocks' is the one that follows a blend)
+    # step 2c: the highlight over regions of one body colour. It decides when it finds a highlight (≥ 5 pixels, as
+    # for the block fit), its rigid bodies explain the regions' pixels (median χ² per value at most REGION_MAX_CHI2
+    # noise variances), and either the blocks found no highlight or it determines γ REGION_SE_RATIO times better
+    # than they do (a broad lobe, as on a flat object, which the blocks' affine bodies take)
     se_blocks = _gamma_rel_se(fit, seg, w, r, gamma, n, 3 if AFFINE else 1) if gamma_ok else math.inf
-    se_regions = chi2_regions = gamma_regions = z_regions = math.nan
+    se_regions = chi2_regions = gamma_regions = math.nan
+    n_hl_regions = 0
     gamma_blocks = float(gamma) if gamma_ok else None
     region = None
     if HIGHLIGHT_FIT == "regions" or (HIGHLIGHT_FIT == "blocks" and REGION_FIT):
@@ -1347,9 +1348,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         gamma_regions, nr, xr, yr, rr_, Br, seg_r, w_r, chi2_regions, se_regions = region
         signal_r = Br * float(np.sum(yr))
         hl_r = (signal_r > 5.0 * sig_noise) & (signal_r > 0.05 * A * np.maximum(xr.sum(1), 0))
-        if gamma_ok:                             # the two γ's difference in their standard errors
-            z_regions = abs(math.log(gamma_regions / gamma)) / math.hypot(se_blocks, se_regions)
-        better = not gamma_ok or (REGION_SE_RATIO * se_regions < se_blocks and z_regions <= REGION_AGREE_SIGMA)
+        n_hl_regions = int(hl_r.sum())
+        better = not gamma_ok or REGION_SE_RATIO * se_regions < se_blocks
         if int(hl_r.sum()) >= 5 and float(np.sum(yr)) > 0 and (HIGHLIGHT_FIT == "regions" or (
                 chi2_regions <= REGION_MAX_CHI2 and better)):
             gamma, n, xs, y, r, B, hl, gamma_ok = gamma_regions, nr, xr, yr, rr_, Br, hl_r, True
@@ -1359,7 +1359,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     region_summary = {"gamma_blocks": gamma_blocks,
                       "gamma_regions": gamma_regions, "gamma_rel_se_blocks": se_blocks,
                       "gamma_rel_se_regions": se_regions, "regions_chi2": chi2_regions,
-                      "gamma_difference_sigma": z_regions}
+                      "highlight_pixels_regions": n_hl_regions}
     if region is not None:
         body_angle = _angle(xs, y, hl)
     elif not gamma_ok or HIGHLIGHT_FIT == "level" or not angle_blocks > NEUTRAL_BODY_DEG:

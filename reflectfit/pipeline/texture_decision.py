@@ -44,7 +44,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["TextureEvidence", "texture_evidence", "WINDOW_PX", "CHROMA_LOG_DIFF", "LEVEL_LOG_DIFF", "MIN_SHARE",
-           "SIGNIFICANCE", "MIN_BODY_SHARE", "MAX_INTERFACE_SHARE", "FALLBACK_INTERFACE_SHARE"]
+           "SIGNIFICANCE", "MIN_BODY_SHARE", "MAX_INTERFACE_SHARE", "FALLBACK_INTERFACE_SHARE", "REGION_MIN_SHARE"]
 
 #: Side of the averaging window (pixels of the fitted image; a binned fit's bins).
 WINDOW_PX = 5
@@ -68,6 +68,8 @@ MAX_INTERFACE_SHARE = 0.05
 #: When that leaves no window (the uniform fit's highlight covers the object: a flat object under a light near the
 #: camera), the test is made again on the pixels whose interface is at most this share of their body.
 FALLBACK_INTERFACE_SHARE = 1.0
+#: When even that leaves no window, regions of the image (of at least this share of the lit pixels) are compared.
+REGION_MIN_SHARE = 0.005
 
 
 @dataclass
@@ -88,7 +90,10 @@ class TextureEvidence:
         Per band, the pixel noise σ_k of log m (pooled over captures).
     interface_share_max : float
         The largest fitted interface share of the body a tested pixel had: :data:`MAX_INTERFACE_SHARE`, or
-        :data:`FALLBACK_INTERFACE_SHARE` when no window could be tested with it.
+        :data:`FALLBACK_INTERFACE_SHARE` when no window could be tested with it (NaN for ``"regions"``).
+    basis : str
+        ``"windows"``, or ``"regions"`` when not even the fallback left a window and the regions of the image were
+        compared instead (then ``windows`` counts the regions compared, and the percentiles are maxima).
     """
 
     textured: bool
@@ -98,12 +103,13 @@ class TextureEvidence:
     level_p97: float
     noise: list
     interface_share_max: float = MAX_INTERFACE_SHARE
+    basis: str = "windows"
 
     def to_json(self):
         return {"textured": bool(self.textured), "share_differing": float(self.share), "windows": int(self.windows),
                 "chroma_log_p97": float(self.chroma_p97), "level_log_p97": float(self.level_p97),
                 "pixel_noise_log": [float(v) for v in self.noise],
-                "interface_share_max": float(self.interface_share_max),
+                "interface_share_max": float(self.interface_share_max), "basis": self.basis,
                 "rule": {"window_px": WINDOW_PX, "chroma_log_diff": CHROMA_LOG_DIFF,
                          "level_log_diff": LEVEL_LOG_DIFF, "min_share": MIN_SHARE, "significance": SIGNIFICANCE}}
 
@@ -112,7 +118,7 @@ class TextureEvidence:
         """The evidence from its :meth:`to_json` form (params.json's ``diagnostics["texture_evidence"]``)."""
         return cls(bool(d["textured"]), float(d["share_differing"]), int(d["windows"]), float(d["chroma_log_p97"]),
                    float(d["level_log_p97"]), [float(v) for v in d["pixel_noise_log"]],
-                   float(d.get("interface_share_max", MAX_INTERFACE_SHARE)))
+                   float(d.get("interface_share_max", MAX_INTERFACE_SHARE)), str(d.get("basis", "windows")))
 
     def describe(self):
         """One line for the command's output and the report."""
@@ -193,7 +199,48 @@ def texture_evidence(values, fit, geometry, rows, shapes):
         images = _log_ratio_images(values, fit, geometry, rows, shapes, max_interface=FALLBACK_INTERFACE_SHARE)
         evidence = _evidence(images, K)
         evidence.interface_share_max = FALLBACK_INTERFACE_SHARE
+    if evidence.windows == 0:
+        # the interface outweighs the body everywhere (the uniform fit took a painted surface's colour variation
+        # for a broad highlight): compare the colours of the regions the image itself falls into
+        evidence = _region_evidence(values, fit, geometry, rows, shapes, K)
     return evidence
+
+
+def _region_evidence(values, fit, geometry, rows, shapes, K):
+    """The evidence from the regions of one body colour (:func:`.texture._region_segments`, grown on log(m/A) with
+    each band's noise measured on the neighbour differences), without the uniform fit's interface: each region of
+    at least :data:`REGION_MIN_SHARE` of the lit pixels has the median log(m/A) of its pixels as its colour, and a
+    region differs from the largest by the window test's chromatic or level threshold."""
+    from types import SimpleNamespace
+
+    from .texture import _region_segments
+
+    X, lit, geo, rws = [], [], [], []
+    for c, (v, g, rr, shape) in enumerate(zip(values, geometry, rows, shapes)):
+        v = np.asarray(v, np.float64)
+        A = np.asarray(fit.body[c], np.float64)
+        ok = (A >= MIN_BODY_SHARE * float(np.max(A, initial=0.0))) & (A > 0) & np.all(v > 0, axis=1)
+        X.append(np.where(ok[:, None], np.log(np.where(ok[:, None], v, 1.0) / np.where(ok, A, 1.0)[:, None]), 0.0))
+        lit.append(ok)
+        geo.append(SimpleNamespace(pixels=np.asarray(g.pixels), height=int(shape[0]), width=int(shape[1])))
+        rws.append(np.asarray(rr))
+    X, lit = np.concatenate(X), np.concatenate(lit)
+    none = TextureEvidence(False, 0.0, 0, math.nan, math.nan, [math.nan] * K, math.nan, "regions")
+    if lit.sum() < WINDOW_PX * WINDOW_PX:
+        return none
+    # a tiny variance, raised by the calibration to what the neighbour differences show, band by band
+    labels = _region_segments(geo, rws, X, np.full(K, 1e-12), lit)
+    counts = np.bincount(labels, weights=lit.astype(float))
+    big = np.flatnonzero(counts >= max(REGION_MIN_SHARE * lit.sum(), 1.0))
+    if big.size == 0:
+        return none
+    colours = np.stack([np.median(X[(labels == b) & lit], axis=0) for b in big])
+    dev = colours - colours[int(np.argmax(counts[big]))][None, :]
+    level, chroma = _split(dev)
+    differs = (chroma > CHROMA_LOG_DIFF) | (np.abs(level) > LEVEL_LOG_DIFF)
+    share = float(np.sum(counts[big][differs]) / lit.sum())
+    return TextureEvidence(share > MIN_SHARE, share, int(big.size), float(np.max(chroma)),
+                           float(np.max(np.abs(level))), [math.nan] * K, math.nan, "regions")
 
 
 def _evidence(images, K):
