@@ -10,12 +10,16 @@ rendered with ``reflectfit render``, truth and estimate alike:
   ``disk-voronoi`` (40 Voronoi cells of 18 ColorChecker N Ohta colours, 4200 K; on Mitsuba's disk, whose UVs are
   polar, the cells become a swirl of thin rings near the centre), ``tile-cells`` (12 cells of CQS/TCS colours,
   5000 K, alt camera) and ``disk-cells`` (25 cells, 3000 K);
-* **fresh** — made before the region fit was run on them, run once: ``tile-grid`` (a 5 × 4 grid of sharp patches
-  of synthetic smooth reflectances, a smooth synthetic lamp, the shifted camera of the generalisation benchmark),
+  and, run once as fresh cases and looked at since, ``tile-grid`` (a 5 × 4 grid of sharp patches of synthetic
+  smooth reflectances, a smooth synthetic lamp, the shifted camera of the generalisation benchmark),
   ``disk-dots`` (30 sharp dots of three synthetic reflectances on a fourth, a phosphor LED, the alt camera) and
   ``panel-oblique`` (the tile seen more obliquely, with the light above the camera: sharp bands of five synthetic
-  reflectances of unequal width and a diagonal line, a smooth synthetic lamp, the default camera). The synthetic
-  spectra are drawn with seed 777, which no setting was chosen on (benchmarks/synthetic_spectra.py).
+  reflectances of unequal width and a diagonal line, a smooth synthetic lamp, the default camera);
+* **fresh** — made after the last change to the method, run once: ``tile-text`` (text and a band, three synthetic
+  reflectances, a smooth synthetic lamp, the alt camera), ``disk-rings`` (sharp rings of four synthetic
+  reflectances, a phosphor LED, the shifted camera) and ``panel-cells`` (16 Voronoi cells on the oblique panel, a
+  smooth synthetic lamp, the alt camera). The synthetic spectra are drawn with seeds 777–780, which no setting was
+  chosen on (benchmarks/synthetic_spectra.py).
 
 Printed per case: the command's decision and ``diagnostics.highlight_fit``, γ error, E's spectral angle and
 white-point ΔE00, texel ΔE00 under D65 (one global scale; texels fully seen inside one colour region, then all
@@ -170,15 +174,57 @@ def _bands():
         dict(alpha=0.35, beta=3.0, gamma=0.08)
 
 
+def _text():
+    import sys as _sys
+
+    from synthetic_spectra import smooth_lamps
+
+    _sys.path.insert(0, str(REPO / "benchmarks"))
+    from look_printed_sphere import _text_mask
+
+    spec = _synthetic(3, offset=40)
+    ink = _text_mask(512, 512)
+    v = (np.arange(512) + 0.5) / 512
+    lab = np.where(ink > 0.5, 1, 0)
+    lab[(v > 0.7) & (v < 0.78)] = 2
+    values = spec[lab]
+    return np.flipud(values), _lamp(smooth_lamps(12, 779)[11], "synthetic smooth lamp (seed 779, #12)"), \
+        dict(alpha=0.35, beta=3.0, gamma=0.11)
+
+
+def _rings():
+    from synthetic_spectra import phosphor_leds
+
+    spec = _synthetic(4, offset=43)
+    v = (np.arange(256) + 0.5) / 256
+    lab = np.broadcast_to(((v * 9).astype(int) % 4)[:, None], (256, 256)).copy()
+    return spec[lab], _lamp(phosphor_leds(2, 779)[1], "synthetic phosphor LED (seed 779, #2)"), \
+        dict(alpha=0.3, beta=2.5, gamma=0.12)
+
+
+def _panel_cells():
+    from synthetic_spectra import smooth_lamps
+
+    spec = _synthetic(16, offset=47)
+    lab = _voronoi(256, 256, 16, np.random.default_rng(780), wrap_u=False)
+    return spec[lab], _lamp(smooth_lamps(20, 779)[19], "synthetic smooth lamp (seed 779, #20)"), \
+        dict(alpha=0.4, beta=2.0, gamma=0.13)
+
+
 CASES = [
     # name, set, object, camera, truth
     ("tile-voronoi", "dev", "tile", "default", _chart_voronoi),
     ("disk-voronoi", "dev", "disk", "default", _chart_voronoi),
     ("tile-cells", "dev", "tile", "alt", lambda: _cells(11, 12, 5000, 0.09)),
     ("disk-cells", "dev", "disk", "default", lambda: _cells(23, 25, 3000, 0.14)),
-    ("tile-grid", "fresh", "tile", "shifted", _grid),
-    ("disk-dots", "fresh", "disk", "alt", _dots),
-    ("panel-oblique", "fresh", "panel", "default", _bands),
+    # run once as fresh cases with step 2c (commit 40a7f37), and looked at since: dev
+    ("tile-grid", "dev", "tile", "shifted", _grid),
+    ("disk-dots", "dev", "disk", "alt", _dots),
+    ("panel-oblique", "dev", "panel", "default", _bands),
+    # made after the decision and region-fit changes that followed (commit ccfca33), run once
+    ("tile-text", "fresh", "tile", "alt", _text),
+    ("disk-rings", "fresh", "disk", "shifted", _rings),
+    ("panel-cells", "fresh", "panel", "alt", _panel_cells),
 ]
 
 

@@ -19,7 +19,7 @@ X = np.array([0.2, 0.3, 0.5, 0.6, 0.55, 0.4])      # body band values of the dom
 Y = np.full(6, 0.8)                                 # interface band values
 
 
-def _fit(colour_of, *, rel_noise=(0.02,) * 6, seed=0, level=None, log_noise=False, broad=False):
+def _fit(colour_of, *, rel_noise=(0.02,) * 6, seed=0, level=None, log_noise=False, broad=False, interface=None):
     """values, fit, geometry, rows, shapes for the disc; ``colour_of(i, j)`` gives a pixel's body colour."""
     rng = np.random.default_rng(seed)
     ii, jj = np.mgrid[0:N, 0:N]
@@ -31,6 +31,8 @@ def _fit(colour_of, *, rel_noise=(0.02,) * 6, seed=0, level=None, log_noise=Fals
     B = 2.0 * np.exp(-((ii[inside] - 20) ** 2 + (jj[inside] - 40) ** 2) / 8.0)
     if broad:                                       # a flat object's lobe: 20–50 % of the body everywhere
         B = A * X.sum() / Y.sum() * (0.2 + 0.3 * np.exp(-r2[inside]))
+    if interface is not None:                       # the fitted interface, over this share of the body
+        B = A * X.sum() / Y.sum() * interface * (1.0 + 0.5 * np.exp(-r2[inside]))
     xs = np.array([colour_of(i, j) for i, j in pix])
     truth = A[:, None] * xs + B[:, None] * Y[None, :]
     if level is not None:
@@ -106,6 +108,20 @@ def test_a_highlight_over_the_whole_object_is_tested_where_the_body_dominates(pa
     other = X * np.array([1.2, 1.1, 1.0, 0.9, 0.85, 0.8])
     ev = TD.texture_evidence(*_fit(lambda i, j: other if painted and j < N // 2 else X, broad=True))
     assert ev.interface_share_max == TD.FALLBACK_INTERFACE_SHARE and ev.windows > 1000, ev
+    assert ev.textured == painted and (0.3 < ev.share < 0.7 if painted else ev.share == 0.0), ev
+
+
+@pytest.mark.parametrize("painted", [False, True])
+def test_an_interface_over_the_body_everywhere_compares_the_image_regions(painted):
+    """The fitted interface is 1.5–2.25× the body on every pixel (a uniform fit that took a painted panel's colour
+    variation for a broad highlight: seen on an obliquely lit panel, γ +338 %): not even the fallback leaves a
+    window, so the regions the image falls into (grown on log(m/A), the uniform fit's interface unused) are
+    compared. Two halves 40 % apart in chromaticity (diluted by the interface to ~15 %) are two regions that
+    differ; one colour is one region."""
+    other = X * np.array([1.6, 1.3, 1.0, 0.8, 0.7, 0.6])
+    values, fit, geometry, rows, shapes = _fit(lambda i, j: other if painted and j < N // 2 else X, interface=1.5)
+    ev = TD.texture_evidence(values, fit, geometry, rows, shapes)
+    assert ev.basis == "regions" and ev.windows >= (2 if painted else 1), ev
     assert ev.textured == painted and (0.3 < ev.share < 0.7 if painted else ev.share == 0.0), ev
 
 

@@ -24,7 +24,11 @@ neither the terminator nor an imperfectly fitted highlight enters):
 When no window is left (the uniform fit's highlight covers the whole object, as on a flat tile or disk under a
 light near the camera), the test is made again on the pixels whose fitted interface is at most
 :data:`FALLBACK_INTERFACE_SHARE` of their body; a uniform object's fit explains those pixels too, a painted one's
-body variation shows there at half its contrast or more.
+body variation shows there at half its contrast or more. When even that leaves no window (the uniform fit's
+interface outweighs the body everywhere), the regions the image falls into (:func:`.texture._region_segments` on
+log(m/A), each band's noise measured on the neighbour differences) are compared instead: each region of at least
+:data:`REGION_MIN_SHARE` of the lit pixels has the median log(m/A) of its pixels as its colour, and the share of
+the lit pixels in regions that differ from the largest, by the chromatic or level threshold, decides.
 
 The level threshold is high because a light stated off its true position leaves a smooth level error in the
 uniform fit's shading (a point light stated 10 % of its distance off: level deviation 0.22 at the 97th
