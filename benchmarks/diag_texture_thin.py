@@ -124,7 +124,10 @@ def main(argv=None):
     from reflectfit.spectra import GRID_NM
     from reflectfit.spectral.common import band_matrix
 
-    case = next(c for c in bt.CASES if c[0] == args.case)
+    known = {c[0]: c for c in bt.CASES}
+    if args.case not in known:
+        ap.error(f"unknown case {args.case!r} (one of {', '.join(known)})")
+    case = known[args.case]
     name, pattern, colours, softness = case[:4]
     cam = default_camera()
     scene = REPO / "scenes" / (case[5] if len(case) > 5 else "painted_sphere.xml")
@@ -140,10 +143,15 @@ def main(argv=None):
     from reflectfit.pipeline import texture_edges as te
 
     for item in args.set:
-        key, value = item.split("=", 1)
+        key, sep, value = item.partition("=")
         mod = tx if hasattr(tx, key) else te
+        if not sep or not hasattr(mod, key):
+            ap.error(f"--set {item!r}: expected NAME=VALUE with NAME a constant of {tx.__name__} or {te.__name__}")
         old = getattr(mod, key)
-        setattr(mod, key, (value not in ("0", "False", "false")) if isinstance(old, bool) else type(old)(value))
+        try:
+            setattr(mod, key, (value not in ("0", "False", "false")) if isinstance(old, bool) else type(old)(value))
+        except (TypeError, ValueError):
+            ap.error(f"--set {item!r}: {value!r} is not a {type(old).__name__}")
         print(f"{mod.__name__}.{key} = {getattr(mod, key)!r}")
     with tempfile.TemporaryDirectory() as d:
         tex, _ = painted.painted_texture(pattern, colours, size=(512, 256), softness=softness)
