@@ -298,3 +298,35 @@ def test_flat_object_highlight_is_found_over_regions(tmp_path):
     assert d["highlight_fit"] == "regions", d["highlight_fit"]
     assert abs(g_err) <= 0.02, g_err
     assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)
+
+
+def test_flat_object_from_two_captures_is_fitted_over_both_captures_regions(tmp_path):
+    """Two captures of the flat tile of the test above (128×96), the light moved between them (1.2, 0.3, 5) →
+    (−0.8, −0.6, 4.5): the regions are grown per capture and fitted together (one γ, y). Measured 2026-12-17:
+    γ +0.11 %, E 1.47°. Bounds as for one capture: γ 2 %, E 2.5°."""
+    import re
+
+    from reflectfit import painted
+    from reflectfit.forward import simulate
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.sensors import default_camera
+
+    base = (REPO / "scenes" / "painted_tile.xml").read_text() \
+        .replace('name="width" value="256"', 'name="width" value="128"') \
+        .replace('name="height" value="192"', 'name="height" value="96"')
+    scenes = []
+    for i, pos in enumerate(('x="1.2" y="0.3" z="5"', 'x="-0.8" y="-0.6" z="4.5"')):
+        scenes.append(tmp_path / f"tile{i}.xml")
+        scenes[-1].write_text(re.sub(r'<point name="position"[^/]*/>', f'<point name="position" {pos}/>', base))
+    tex, _ = painted.painted_texture("checker", ["red", "cyan", "neutral 5 (.70 D)"], size=(256, 256))
+    truth = painted.textured_params(tmp_path / "truth_reflectance.exr", tex)
+    caps, sats = [], []
+    for i, scene in enumerate(scenes):
+        cap, _, info = simulate(scene, default_camera(), truth, spp=128, seed=3 + i, full_well=8000, read_noise=3)
+        caps.append(cap)
+        sats.append(info["saturation"])
+    est = estimate_texture(caps, scenes, default_camera(), saturation=min(sats), sharp_edges=False)
+    d = est.diagnostics
+    assert d["highlight_fit"] == "regions", d["highlight_fit"]
+    assert abs(est.params.gamma / truth.gamma - 1) <= 0.02, est.params.gamma
+    assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)
