@@ -179,6 +179,7 @@ REGION_EDGE_P = 1e-6
 #: The region fit (step 2c) decides only if the median squared residual per value of the pixels in its regions
 #: of at least REGION_MIN_PIXELS pixels is at most this many noise variances (the block fit's noise model).
 REGION_MAX_CHI2 = 2.0
+#: Regions of at least this many pixels count in that median (smaller ones, edge pixels, fit themselves).
 REGION_MIN_PIXELS = 20
 #: The region fit decides only if γ's standard error is this many times smaller than the block fit's, when the
 #: block fit found a highlight (its rigid bodies' error is not in its standard error). On the bench's spheres
@@ -1350,7 +1351,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         hl_r = (signal_r > 5.0 * sig_noise) & (signal_r > 0.05 * A * np.maximum(xr.sum(1), 0))
         n_hl_regions = int(hl_r.sum())
         better = not gamma_ok or REGION_SE_RATIO * se_regions < se_blocks
-        if int(hl_r.sum()) >= 5 and float(np.sum(yr)) > 0 and (HIGHLIGHT_FIT == "regions" or (
+        if n_hl_regions >= 5 and float(np.sum(yr)) > 0 and (HIGHLIGHT_FIT == "regions" or (
                 chi2_regions <= REGION_MAX_CHI2 and better)):
             gamma, n, xs, y, r, B, hl, gamma_ok = gamma_regions, nr, xr, yr, rr_, Br, hl_r, True
             highlight_fit = "regions"
