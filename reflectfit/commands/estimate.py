@@ -169,14 +169,8 @@ def run(args):
     return 0
 
 
-def _fill_words(fill):
-    """The fill rule of unseen texels in a few words (params.json diagnostics ``unseen_fill``)."""
-    if fill.get("rule") == "blend":
-        return "nearest seen texel fading with distance to the seen texels' mean"
-    return "nearest seen texel" if fill.get("rule") == "nearest" else "mean of seen texels"
-
-
 def _write_texture(tex, captures, camera, out):
+    from ..pipeline.texture_fill import describe_fill
     from ..pipeline.uniform_or_textured import write_object_outputs
 
     files, quality = write_object_outputs(tex, captures, camera, out)
@@ -185,7 +179,7 @@ def _write_texture(tex, captures, camera, out):
     flags = "".join(f", {k} undetermined" for k, v in p.determined.items() if not v)
     print(f"reflectfit estimate: textured object; wrote {out}/ ({', '.join(files)}); "
           f"texture {d['texture_size'][0]}×{d['texture_size'][1]} ({d['texels_seen']} texels seen"
-          + (f"; unseen filled by {_fill_words(d['unseen_fill'])}" if d.get("unseen_fill") else "") + "), "
+          + (f"; unseen filled by {describe_fill(d['unseen_fill'], brief=True)}" if d.get("unseen_fill") else "") + "), "
           f"α={p.alpha:.4g} β={p.beta:.4g} γ={p.gamma:.4g} rad n={p.n:.4g}{flags}; re-render rel. RMSE "
           + ", ".join(f"{q:.3g}" for q in quality)
           + (f"; texture refinement {'accepted' if tex.refinement.accepted else 'not accepted'}"

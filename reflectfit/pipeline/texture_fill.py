@@ -135,9 +135,13 @@ class FillRule:
         return describe_fill(self.summary())
 
 
-def describe_fill(summary):
-    """What unseen texels take, in words, from a rule's :meth:`FillRule.summary` (as params.json holds it)."""
+def describe_fill(summary, *, brief=False):
+    """What unseen texels take, in words, from a rule's :meth:`FillRule.summary` (as params.json holds it); with
+    ``brief``, a few words for a summary line."""
     rule = summary.get("rule")
+    if brief:
+        return {"nearest": "nearest seen texel", "mean": "mean of seen texels"}.get(
+            rule, "nearest seen texel fading with distance to the seen texels' mean")
     if rule == "nearest":
         what = "the spectrum of the nearest seen texel"
     elif rule == "mean":
