@@ -306,16 +306,22 @@ def _wrap_delta(d):
     return d - np.round(d)
 
 
+def _subsample_derivatives(geometry, rows, values, delta=lambda d: d):
+    """(∂v/∂x, ∂v/∂y) per pixel, per unit of pixel, of a per-sub-sample quantity ``values`` (N_all, s·s, D) of
+    ``geometry`` (its rows ``rows``), from the differences across the s × s sub-samples (``delta`` maps each
+    difference, e.g. :func:`_wrap_delta` for u); zeros when there is one sub-sample. Arrays (N, D) each."""
+    s = int(round(math.sqrt(geometry.num_subsamples)))
+    v = values[rows].reshape(len(rows), s, s, values.shape[-1])     # [iy, ix]
+    if s < 2:
+        return np.zeros((len(rows), v.shape[-1])), np.zeros((len(rows), v.shape[-1]))
+    span = (s - 1) / s
+    return (delta(v[:, :, -1, :] - v[:, :, 0, :]).mean(axis=1) / span,
+            delta(v[:, -1, :, :] - v[:, 0, :, :]).mean(axis=1) / span)
+
+
 def _pixel_uv_jacobian(geometry, rows):
     """(∂(u, v)/∂x, ∂(u, v)/∂y) per pixel in UV units per pixel, from the s × s sub-samples, arrays (N, 2) each."""
-    s = int(round(math.sqrt(geometry.num_subsamples)))
-    uv = geometry.uv[rows].reshape(len(rows), s, s, 2)          # [iy, ix]
-    if s < 2:
-        return np.zeros((len(rows), 2)), np.zeros((len(rows), 2))
-    span = (s - 1) / s
-    ddx = _wrap_delta(uv[:, :, -1, :] - uv[:, :, 0, :]).mean(axis=1) / span
-    ddy = _wrap_delta(uv[:, -1, :, :] - uv[:, 0, :, :]).mean(axis=1) / span
-    return ddx, ddy
+    return _subsample_derivatives(geometry, rows, geometry.uv, _wrap_delta)
 
 
 def texture_size_for(geometries, rows_list):
@@ -768,13 +774,9 @@ class _Footprints:
         """(Σ_p F[p, t] a_p / A_p, Σ_p F[p, t]) per texel (T,): a_p / A_p is the surface area per UV area at pixel
         p (its footprint's area on the surface, from the sub-samples' positions, over its UV area); their ratio
         times 1/T is texel t's surface area (the fill's area weights, step 8)."""
-        s = int(round(math.sqrt(self.geometry.num_subsamples)))
-        if s < 2:
+        if self.geometry.num_subsamples < 4:
             return np.zeros(self.T), np.zeros(self.T)
-        P = self.geometry.position[self.rows].reshape(len(self.rows), s, s, 3)       # [iy, ix]
-        span = (s - 1) / s
-        dpx = (P[:, :, -1, :] - P[:, :, 0, :]).mean(axis=1) / span
-        dpy = (P[:, -1, :, :] - P[:, 0, :, :]).mean(axis=1) / span
+        dpx, dpy = _subsample_derivatives(self.geometry, self.rows, self.geometry.position)
         world = np.linalg.norm(np.cross(dpx, dpy), axis=1)
         ok = self.area > 0
         density = np.where(ok, world / np.where(ok, self.area, 1.0), 0.0)
