@@ -213,10 +213,14 @@ def raster_truth_function(texture):
     centres. Against this truth an estimate is scored on what the capture could show, :func:`truth_function`'s
     sharp pattern on what was meant."""
     W, H = texture.width, texture.height
-    values = np.asarray(texture.values, float)
-    wl0 = np.asarray(texture.wavelengths_nm, float)
+    resampled = {}                              # the raster at each wavelength grid asked for (as the plugin: linear)
 
     def fn(u, v, wavelengths_nm):
+        wl = np.asarray(wavelengths_nm, float).ravel()
+        key = wl.tobytes()
+        if key not in resampled:
+            resampled[key] = texture.at(wl)
+        values = resampled[key]
         x = np.asarray(u, float) * W - 0.5
         y = np.asarray(v, float) * H - 0.5
         x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
@@ -225,8 +229,7 @@ def raster_truth_function(texture):
         for dx, wx in ((0, 1.0 - tx), (1, tx)):
             for dy, wy in ((0, 1.0 - ty), (1, ty)):
                 out = out + (wx * wy)[:, None] * values[np.mod(y0 + dy, H), np.mod(x0 + dx, W)]
-        wl = np.asarray(wavelengths_nm, float)
-        return np.stack([np.interp(wl, wl0, row) for row in out]) if not np.array_equal(wl, wl0) else out
+        return out
     return fn
 
 
