@@ -618,12 +618,13 @@ def _region_segments(geometry, rows, X, V, lit):
     return _relabel(labels)
 
 
-def _region_fit(fit, lit, noise, geometry, rows, *, gamma0, n0, fit_n=False, warm=None):
+def _region_fit(fit, lit, noise, geometry, rows, *, gamma0, n0, fit_n=False, warm=None, interface=None):
     """The highlight over regions of one body colour (step 2c, :func:`_region_segments`), each with one constant
     x; γ and y by the same variable projection with robust weights (:data:`LEVEL_ITERATIONS`). On a flat object the
     lobe is broad (≈ 100 pixels on a 256×192 capture of a tile, against ≈ 20 on a sphere): an 8-pixel block's affine
     body then takes nearly all of it, while a region sees the lobe against its own body outside it.
 
+    With ``interface`` (N, K) the regions are grown on the body values m − interface (the fit itself sees m).
     Returns (γ, n, x (N, K), y (K,), r (N, K), B (N,), seg (N,), w (N,), χ², γ's relative standard error) with χ²
     the median squared residual per value, in units of ``noise`` (the block fit's noise model: the region fit's
     own would absorb its misfit), of the pixels in regions of at least :data:`REGION_MIN_PIXELS`."""
@@ -631,8 +632,9 @@ def _region_fit(fit, lit, noise, geometry, rows, *, gamma0, n0, fit_n=False, war
     try:
         gamma = warm
         floor = 1e-6 * max(float(np.max(np.abs(fit.M))), 1e-300)
-        X = np.log(np.maximum(fit.M, floor) / np.maximum(fit.A, 1e-300)[:, None])
-        V = (noise[0] * np.maximum(fit.M, 0) + noise[1]) / np.maximum(fit.M, floor) ** 2     # var of log m
+        body = fit.M if interface is None else fit.M - interface
+        X = np.log(np.maximum(body, floor) / np.maximum(fit.A, 1e-300)[:, None])
+        V = (noise[0] * np.maximum(fit.M, 0) + noise[1]) / np.maximum(body, floor) ** 2      # var of log body
         seg = _region_segments(geometry, rows, X, V, lit)
         w = lit.astype(float)
         for _ in range(LEVEL_ITERATIONS):
@@ -1345,7 +1347,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     se_regions = chi2_regions = gamma_regions = math.nan
     n_hl_regions = 0
     gamma_blocks = float(gamma) if gamma_ok else None
-    region = None
+    region = region_interface = None
     if HIGHLIGHT_FIT == "regions" or (HIGHLIGHT_FIT == "blocks" and REGION_FIT):
         region = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0)
         gamma_regions, nr, xr, yr, rr_, Br, seg_r, w_r, chi2_regions, se_regions = region
@@ -1355,6 +1357,18 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         better = not gamma_ok or REGION_SE_RATIO * se_regions < se_blocks
         if n_hl_regions >= 5 and float(np.sum(yr)) > 0 and (HIGHLIGHT_FIT == "regions" or (
                 chi2_regions <= REGION_MAX_CHI2 and better)):
+            if gamma_ok:
+                # the regions grown again on the values less the block fit's interface: a sphere's steep lobe cuts
+                # pixels out of the raw-grown regions by their noise, which biases y; kept when it passes the χ²
+                # gate and determines γ better (a false block lobe, as on a flat disk, makes it worse)
+                iface = B[:, None] * np.maximum(y, 0.0)[None, :]
+                alt = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0, interface=iface)
+                signal_a = alt[5] * float(np.sum(alt[3]))
+                hl_a = (signal_a > 5.0 * sig_noise) & (signal_a > 0.05 * A * np.maximum(alt[2].sum(1), 0))
+                if alt[8] <= REGION_MAX_CHI2 and alt[9] < se_regions and int(hl_a.sum()) >= 5:
+                    region, region_interface, hl_r = alt, iface, hl_a
+                    gamma_regions, nr, xr, yr, rr_, Br, seg_r, w_r, chi2_regions, se_regions = region
+                    n_hl_regions = int(hl_r.sum())
             gamma, n, xs, y, r, B, hl, gamma_ok = gamma_regions, nr, xr, yr, rr_, Br, hl_r, True
             highlight_fit = "regions"
         else:
@@ -1362,7 +1376,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     region_summary = {"gamma_blocks": gamma_blocks,
                       "gamma_regions": gamma_regions, "gamma_rel_se_blocks": se_blocks,
                       "gamma_rel_se_regions": se_regions, "regions_chi2": chi2_regions,
-                      "highlight_pixels_regions": n_hl_regions}
+                      "highlight_pixels_regions": n_hl_regions,
+                      "regions_grown_on": "raw" if region_interface is None else "body (less the block fit's interface)"}
     if region is not None:
         body_angle = _angle(xs, y, hl)
     elif not gamma_ok or HIGHLIGHT_FIT == "level" or not angle_blocks > NEUTRAL_BODY_DEG:
@@ -1390,7 +1405,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     if gamma_ok and span >= MIN_THETA_Q_SPAN_DEG:
         if region is not None:
             g2, n2, xs2, y2, r2, B2, seg_r, w_r, _, _ = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0,
-                                                                 n0=n0, fit_n=True, warm=gamma)
+                                                                 n0=n0, fit_n=True, warm=gamma,
+                                                                 interface=region_interface)
         elif level is not None:
             g2, n2, xs2, y2, r2, B2, seg_l, w_l = _level_fit(fit, lit, noise, gamma0=gamma0, n0=n0, fit_n=True,
                                                               warm=gamma)
