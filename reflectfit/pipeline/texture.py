@@ -34,7 +34,10 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    neighbours along a row or column disagree) cut out (:func:`_region_segments`, :func:`_region_fit`). A lobe
    much wider than a block — a flat object's, ≈ 100 pixels on a 256×192 tile — changes m/A little from pixel to
    pixel and stays inside its region, which sees it against its own body outside it; the blocks' affine bodies
-   take such a lobe whole. It decides when its bodies explain the regions (median χ² per value at most
+   take such a lobe whole. Once it decides, and the block fit had found a highlight, the regions are grown again
+   on m less the block fit's interface (growing a sphere's steep lobe on the raw values cuts pixels out by their
+   noise, which biases y), and that fit is kept if it passes the χ² gate and determines γ better. It decides when
+   its bodies explain the regions (median χ² per value at most
    :data:`REGION_MAX_CHI2` in the block fit's noise model; a smooth blend inside a region fails this) and either
    the block fit found no highlight, or its γ's standard error is :data:`REGION_SE_RATIO` times smaller than the
    block fit's. Its y then stands: steps 6b and 6c, which correct the block fit's y, are not run after it.
