@@ -1318,10 +1318,15 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     report("geometric", 0.8, f"γ = {gamma:.4g} rad ({len(centres)} colours)")
 
     # highlights, θQ span, n ------------------------------------------------------------------------------------
-    interface_signal = B * float(np.sum(y))
     sig_noise = math.sqrt(float(np.sum(np.broadcast_to(noise[0] * float(np.median(fit.M)) + noise[1],
                                                         (camera.num_bands,)))))
-    hl = (interface_signal > 5.0 * sig_noise) & (interface_signal > 0.05 * A * np.maximum(xs.sum(1), 0))
+
+    def highlight_pixels(B_, y_, x_):
+        """Pixels whose interface signal is above 5 noise σ and 5 % of their body signal."""
+        signal = B_ * float(np.sum(y_))
+        return (signal > 5.0 * sig_noise) & (signal > 0.05 * A * np.maximum(x_.sum(1), 0))
+
+    hl = highlight_pixels(B, y, xs)
     gamma_ok = int(hl.sum()) >= 5 and float(np.sum(y)) > 0
     highlight_fit = "blocks"
 
@@ -1346,16 +1351,15 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     # for the block fit), its rigid bodies explain the regions' pixels (median χ² per value at most REGION_MAX_CHI2
     # noise variances), and either the blocks found no highlight or it determines γ REGION_SE_RATIO times better
     # than they do (a broad lobe, as on a flat object, which the blocks' affine bodies take)
-    se_blocks = _gamma_rel_se(fit, seg, w, r, gamma, n, 3 if AFFINE else 1) if gamma_ok else math.inf
-    se_regions = chi2_regions = gamma_regions = math.nan
+    se_blocks = se_regions = chi2_regions = gamma_regions = math.nan
     n_hl_regions = 0
     gamma_blocks = float(gamma) if gamma_ok else None
     region = region_interface = None
     if HIGHLIGHT_FIT == "regions" or (HIGHLIGHT_FIT == "blocks" and REGION_FIT):
+        se_blocks = _gamma_rel_se(fit, seg, w, r, gamma, n, 3 if AFFINE else 1) if gamma_ok else math.inf
         region = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0)
         gamma_regions, nr, xr, yr, rr_, Br, seg_r, w_r, chi2_regions, se_regions = region
-        signal_r = Br * float(np.sum(yr))
-        hl_r = (signal_r > 5.0 * sig_noise) & (signal_r > 0.05 * A * np.maximum(xr.sum(1), 0))
+        hl_r = highlight_pixels(Br, yr, xr)
         n_hl_regions = int(hl_r.sum())
         better = not gamma_ok or REGION_SE_RATIO * se_regions < se_blocks
         if n_hl_regions >= 5 and float(np.sum(yr)) > 0 and (HIGHLIGHT_FIT == "regions" or (
@@ -1366,8 +1370,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
                 # gate and determines γ better (a false block lobe, as on a flat disk, makes it worse)
                 iface = B[:, None] * np.maximum(y, 0.0)[None, :]
                 alt = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0, interface=iface)
-                signal_a = alt[5] * float(np.sum(alt[3]))
-                hl_a = (signal_a > 5.0 * sig_noise) & (signal_a > 0.05 * A * np.maximum(alt[2].sum(1), 0))
+                hl_a = highlight_pixels(alt[5], alt[3], alt[2])
                 if alt[8] <= REGION_MAX_CHI2 and alt[9] < se_regions and int(hl_a.sum()) >= 5:
                     region, region_interface, hl_r = alt, iface, hl_a
                     gamma_regions, nr, xr, yr, rr_, Br, seg_r, w_r, chi2_regions, se_regions = region
@@ -1386,8 +1389,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     elif not gamma_ok or HIGHLIGHT_FIT == "level" or not angle_blocks > NEUTRAL_BODY_DEG:
         level = _level_fit(fit, lit, noise, gamma0=gamma0, n0=n0, warm=None)
         gl, nl, xl, yl, rl, Bl, seg_l, w_l = level
-        signal_l = Bl * float(np.sum(yl))
-        hl_l = (signal_l > 5.0 * sig_noise) & (signal_l > 0.05 * A * np.maximum(xl.sum(1), 0))
+        hl_l = highlight_pixels(Bl, yl, xl)
         angle_level = _angle(xl, yl, hl_l)
         body_angle = angle_level if math.isnan(angle_blocks) else max(angle_level, angle_blocks)
         if (not gamma_ok or HIGHLIGHT_FIT == "level" or body_angle <= NEUTRAL_BODY_DEG) \
