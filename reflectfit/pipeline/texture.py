@@ -587,9 +587,13 @@ def _region_segments(geometry, rows, X, V, lit):
         # each band's noise scale calibrated on the neighbour differences themselves (most pairs lie inside one
         # region: the median of their squared differences in noise units is that of χ²₁, 0.4549, when the noise
         # model is right; a render's Monte Carlo noise or a band the model misses is absorbed here)
-        pairs = [(idx[:g.height - di, :g.width - dj], idx[di:, dj:]) for di, dj in ((0, 1), (1, 0))]
-        diffs = np.concatenate([(Xc[a[ok]] - Xc[b[ok]]) ** 2 / (Vc[a[ok]] + Vc[b[ok]])
-                                for a, b in pairs for ok in [(a >= 0) & (b >= 0)]], axis=0)
+        pairs = []                                  # the 4-neighbour pairs (i, j) and their per-band (ΔX)²/(V_i + V_j)
+        for di, dj in ((0, 1), (1, 0)):
+            a, b = idx[:g.height - di, :g.width - dj].ravel(), idx[di:, dj:].ravel()
+            ok = (a >= 0) & (b >= 0)
+            a, b = a[ok], b[ok]
+            pairs.append((a, b, (Xc[a] - Xc[b]) ** 2 / (Vc[a] + Vc[b])))
+        diffs = np.concatenate([q for _, _, q in pairs], axis=0)
         calib = np.maximum(np.median(diffs, axis=0) / 0.4549, 1.0) if diffs.shape[0] >= 20 else np.ones(K)
         Vc = Vc * calib[None, :]
 
@@ -606,11 +610,8 @@ def _region_segments(geometry, rows, X, V, lit):
             bad = ~agree(a, b) & (a >= 0) & (b >= 0) & (c >= 0)
             edge[c[bad]] = True
         I, J = [], []
-        for di, dj in ((0, 1), (1, 0)):
-            a, b = idx[:g.height - di, :g.width - dj], idx[di:, dj:]
-            keep = agree(a, b)
-            a, b = a[keep], b[keep]
-            keep = ~edge[a] & ~edge[b]
+        for a, b, q in pairs:                      # the neighbours' χ² with the calibrated noise, from the same ratios
+            keep = (np.sum(q / calib[None, :], axis=1) < thr) & ~edge[a] & ~edge[b]
             I.append(a[keep])
             J.append(b[keep])
         I, J = np.concatenate(I), np.concatenate(J)
