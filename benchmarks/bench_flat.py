@@ -46,7 +46,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 sys.path.insert(0, str(REPO / "benchmarks"))
 
-from look_printed_sphere import WL, _object_rmse, _run, _spec, _texel_scores  # noqa: E402
+from look_printed_sphere import WL, _object_rmse, _run, _spec, _texel_scores, _text_mask  # noqa: E402
 
 from reflectfit.params import ModelParams, read_params, write_params  # noqa: E402
 from reflectfit.sensors import load_camera  # noqa: E402
@@ -175,12 +175,7 @@ def _bands():
 
 
 def _text():
-    import sys as _sys
-
     from synthetic_spectra import smooth_lamps
-
-    _sys.path.insert(0, str(REPO / "benchmarks"))
-    from look_printed_sphere import _text_mask
 
     spec = _synthetic(3, offset=40)
     ink = _text_mask(512, 512)
