@@ -331,3 +331,105 @@ def test_flat_object_from_two_captures_is_fitted_over_both_captures_regions(tmp_
     assert d["highlight_fit"] == "regions", d["highlight_fit"]
     assert abs(est.params.gamma / truth.gamma - 1) <= 0.02, est.params.gamma
     assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)
+
+
+def _box_obj(path, euler_xyz_deg, half=0.75):
+    """A box mesh (OBJ) with a UV atlas of six islands (3 × 2, each a square with a 0.02 margin), turned by the
+    extrinsic x, y, z rotation ``euler_xyz_deg`` (degrees)."""
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.from_euler("xyz", euler_xyz_deg, degrees=True)
+    faces = [((0, 0, 1), (1, 0, 0), (0, 1, 0)), ((1, 0, 0), (0, 0, -1), (0, 1, 0)),
+             ((0, 1, 0), (1, 0, 0), (0, 0, -1)), ((-1, 0, 0), (0, 0, 1), (0, 1, 0)),
+             ((0, -1, 0), (1, 0, 0), (0, 0, 1)), ((0, 0, -1), (-1, 0, 0), (0, 1, 0))]
+    v, vt, f = [], [], []
+    for k, (n, a, b) in enumerate(faces):
+        n, a, b = (np.array(e, float) for e in (n, a, b))
+        u0, v0 = (k % 3) / 3 + 0.02, (k // 3) / 2 + 0.02
+        du, dv = 1 / 3 - 0.04, 1 / 2 - 0.04
+        for s, t in ((0, 0), (1, 0), (1, 1), (0, 1)):
+            v.append(rot.apply(half * (n + (2 * s - 1) * a + (2 * t - 1) * b)))
+            vt.append((u0 + s * du, v0 + t * dv))
+        f += [(4 * k, 4 * k + 1, 4 * k + 2), (4 * k, 4 * k + 2, 4 * k + 3)]
+    lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in v] + [f"vt {s:.6f} {t:.6f}" for s, t in vt]
+    lines += ["f " + " ".join(f"{i + 1}/{i + 1}" for i in tri) for tri in f]
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_box_without_highlight_gets_no_false_lobe(tmp_path):
+    """A painted box (an OBJ mesh with a UV atlas, flat faces) lit from the camera, its faces 30° and more from the
+    mirror direction: the capture has no highlight. The blocks and the level fit each found a broad lobe there
+    (256×192: γ 0.68 and 0.78 rad, the block fit's y negative in F565; E then 67° off and the re-render's relative
+    RMSE 2.3); the lobe must be refused — by its colour, or because the regions of one colour grown without it do
+    not see it — and γ, β reported undetermined, with one warning saying so."""
+    import re
+
+    import sys
+
+    from reflectfit.forward import simulate
+    from reflectfit.params import ModelParams
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.sensors import default_camera
+    from reflectfit.spectra import GRID_NM, Spectrum
+    from reflectfit.textures import ReflectanceTexture
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    import synthetic_spectra
+
+    _box_obj(tmp_path / "box.obj", (16.8, -37.76, 44.08))
+    text = (REPO / "scenes" / "painted_tile.xml").read_text()
+    text = re.sub(r'<shape type="rectangle">.*?</shape>',
+                  f'<shape type="obj"><string name="filename" value="{tmp_path / "box.obj"}"/>'
+                  '<boolean name="face_normals" value="true"/><ref id="object"/></shape>', text, flags=re.S)
+    text = re.sub(r'<point name="position"[^/]*/>', '<point name="position" x="0.004" y="-1.489" z="5.294"/>', text)
+    scene = tmp_path / "box.xml"
+    scene.write_text(text)
+    # the atlas painted per face: a ground, a band and a disc, of nine synthetic reflectances; a smooth lamp
+    R9 = synthetic_spectra.smooth_reflectances(9, 781)
+    U, V = np.meshgrid((np.arange(768) + 0.5) / 768, (np.arange(512) + 0.5) / 512)
+    lab = np.zeros(U.shape, int)
+    for k in range(6):
+        lu, lv = U * 3 - k % 3, V * 2 - k // 3
+        face = (lu >= 0) & (lu < 1) & (lv >= 0) & (lv < 1)
+        lab[face] = k % 4
+        lab[face & (lv > 0.62) & (lv < 0.74)] = 4 + k % 2
+        lab[face & ((lu - 0.35) ** 2 + (lv - 0.35) ** 2 < 0.15 ** 2)] = 6 + k % 3
+    tex = ReflectanceTexture(GRID_NM, R9[lab])
+    tex.write(tmp_path / "truth_reflectance.exr")
+    E = synthetic_spectra.smooth_lamps(4, 781)[3]
+    truth = ModelParams(alpha=0.35, beta=2.5, gamma=0.12, n=1.5, reflectance=tex,
+                        illuminant=Spectrum(GRID_NM, E / E.max() * 60.0, name="smooth lamp"))
+    cap, _, info = simulate(scene, default_camera(), truth, spp=128, seed=3, full_well=8000, read_noise=3)
+    est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"], sharp_edges=False)
+    d = est.diagnostics
+    print("box:", d["highlight_fit"], d["highlight_regions"], est.params.gamma, est.warnings)
+    assert not est.params.determined["gamma"] and not est.params.determined["beta"], d["highlight_regions"]
+    msg = [w for w in est.warnings if w.startswith("no highlight")]
+    assert len(msg) == 1 and "\n" not in msg[0], est.warnings
+
+
+def test_pixel_footprint_across_a_uv_seam_is_one_islands():
+    """A pixel across a UV seam (an atlas island's edge) has sub-samples on two islands far apart in UV; its UV
+    Jacobian must be the map's on one island, not the jump between them (which made a painted box's edge pixels
+    splat over everything between its islands: seen texels on faces the camera never saw, texel ΔE00 p95 36.9).
+    Exact for a linear map; a sphere's u wrap (0 ↔ 1) is a seam of no length and keeps its derivative."""
+    from types import SimpleNamespace
+
+    from reflectfit.pipeline.texture import _pixel_uv_jacobian
+
+    s = 3
+    o = (np.arange(s) + 0.5) / s - 0.5                              # sub-sample offsets in pixels
+    ox, oy = np.meshgrid(o, o)                                      # [iy, ix]
+    J = np.array([[0.004, -0.001], [0.0015, 0.003]])                # ∂(u, v)/∂(x, y) of the smooth map
+    smooth = np.stack([0.2 + J[0, 0] * ox + J[0, 1] * oy, 0.3 + J[1, 0] * ox + J[1, 1] * oy], -1)
+    seam_x = smooth.copy()
+    seam_x[:, 2, 0] += 0.31                                         # the right column on another island
+    seam_y = smooth.copy()
+    seam_y[0, :, :] += (0.4, -0.2)                                  # the top row on another island
+    wrap = smooth.copy()
+    wrap[..., 0] = np.mod(wrap[..., 0] - 0.2005, 1.0)               # u across the sphere's 0/1 wrap
+    uv = np.stack([a.reshape(s * s, 2) for a in (smooth, seam_x, seam_y, wrap)])
+    ddx, ddy = _pixel_uv_jacobian(SimpleNamespace(num_subsamples=s * s, uv=uv), np.arange(4))
+    for p in range(4):
+        np.testing.assert_allclose(ddx[p], J[:, 0], atol=1e-12, err_msg=f"pixel {p}")
+        np.testing.assert_allclose(ddy[p], J[:, 1], atol=1e-12, err_msg=f"pixel {p}")

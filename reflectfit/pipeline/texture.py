@@ -41,6 +41,12 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    :data:`REGION_MAX_CHI2` in the block fit's noise model; a smooth blend inside a region fails this) and either
    the block fit found no highlight, or its γ's standard error is :data:`REGION_SE_RATIO` times smaller than the
    block fit's. Its y then stands: steps 6b and 6c, which correct the block fit's y, are not run after it.
+   2d. **a lobe must be a highlight** — a fit's lobe is refused when its y has a band below
+   −:data:`INTERFACE_NEGATIVE_SHARE` of its largest (y_k = β∫E c_k ≥ 0), and a block or level fit's lobe when
+   the region fit explains the image without a highlight and the regions grown again on m less that lobe find
+   none either (a real lobe returns once its pixels are no longer regions of their own). With every lobe
+   refused the capture is fitted without a highlight (γ, β undetermined; ``highlight_regions["refused"]`` says
+   which and why).
 3. **body colours** — with (γ, n, y) fixed, every pixel's body band values are x_p = (m_p − B_p y)/A_p: the
    dichromatic separation with the shared illuminant colour, which also holds for highlights on any body colour.
    Pixels are clustered by log x_p (k-means, :data:`MAX_COLOURS` clusters, then clusters closer than
@@ -48,8 +54,8 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    fit is repeated once.
 4. **noise model** — var(m_pk) = a m_pk + b (photon + read noise), a, b ≥ 0 fitted to the binned median squared
    residuals of the segment fit.
-5. **texels** — each pixel's footprint in UV (its centre and the UV Jacobian from its 3×3 sub-samples) is
-   covered by an n × n grid of points dense enough to hit every texel under it; a pixel gives its x_p to those
+5. **texels** — each pixel's footprint in UV (its centre and the UV Jacobian from its 3×3 sub-samples, taken on
+   one island where the pixel spans a UV seam, :func:`_pixel_uv_jacobian`) is covered by an n × n grid of points dense enough to hit every texel under it; a pixel gives its x_p to those
    texels in proportion to the points. A texel's x_t is the inverse-variance weighted mean of its pixels' (it can
    be deconvolved — each pixel sees the mean of the texels under its footprint, so pooling blurs a boundary over
    a pixel — by :data:`DECONV_ITERATIONS` SIRT iterations x_t ← x_t + pool(x_p − mean of x_t under p), Gilbert
@@ -135,7 +141,7 @@ from .texture_fill import choose_fill, fill_unseen
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for",
            "BLOCK_PX", "AFFINE", "WEIGHTED",
            "HIGHLIGHT_FIT", "NEUTRAL_BODY_DEG", "LEVEL_ITERATIONS", "REGION_FIT", "REGION_EDGE_P", "REGION_MAX_CHI2",
-           "REGION_MIN_PIXELS", "REGION_SE_RATIO",
+           "REGION_MIN_PIXELS", "REGION_SE_RATIO", "INTERFACE_NEGATIVE_SHARE", "UV_SEAM_RATIO",
            "Y_ITERATIONS", "BLEND_INTERFACE", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2",
            "DENOISE_HALF_WIDTH", "DENOISE_FLOOR", "DENOISE_INTERFACE_MAX", "SPECTRAL_CENTRES",
            "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
@@ -189,6 +195,15 @@ REGION_MIN_PIXELS = 20
 #: where both fits pass, the ratio is 0.3–3.4, and 9.3 on checker-3, whose block fit's γ is 7 % off; on the flat
 #: dev cases with a block highlight, 5–65.
 REGION_SE_RATIO = 3.0
+#: Within a pixel, consecutive sub-sample UV differences longer than this many times the shortest of their row
+#: (column) cross a UV seam (:func:`_pixel_uv_jacobian`); on a smooth map they differ by well under 2×.
+UV_SEAM_RATIO = 4.0
+#: A fit's highlight counts only if its colour y could be an interface reflection: y_k = β ∫E c_k dλ ≥ 0, so no
+#: band may be below −this share of the largest (the noise and the bodies' misfit allow a little). A lobe fitted
+#: to shading or texture that the bodies miss has no such constraint: on a painted box whose faces show no
+#: highlight the block fit found a broad lobe (γ 0.68 rad) with y = (997, 4648, 1627, −2684, −33, 439). Block
+#: fits of a real highlight on the bench have min/max 0.41–0.53 (benchmarks/RESULTS_textures.md, "A painted box").
+INTERFACE_NEGATIVE_SHARE = 0.1
 #: Robust reweightings of the level fit of the highlight (step 2b), as for the block fit.
 LEVEL_ITERATIONS = 2
 #: Colour clusters tried by k-means before merging.
@@ -323,8 +338,32 @@ def _subsample_derivatives(geometry, rows, values, delta=lambda d: d):
 
 
 def _pixel_uv_jacobian(geometry, rows):
-    """(∂(u, v)/∂x, ∂(u, v)/∂y) per pixel in UV units per pixel, from the s × s sub-samples, arrays (N, 2) each."""
-    return _subsample_derivatives(geometry, rows, geometry.uv, _wrap_delta)
+    """(∂(u, v)/∂x, ∂(u, v)/∂y) per pixel in UV units per pixel, from the s × s sub-samples, arrays (N, 2) each.
+
+    A pixel across a UV seam (the edge of an island of a mesh's UV atlas, a box's edge) has sub-samples on two
+    islands far apart in UV; the difference across the seam is not a derivative, and would make the pixel's
+    footprint a parallelogram over everything between the islands. So in a row (column) of sub-samples whose
+    consecutive differences differ by more than :data:`UV_SEAM_RATIO` in length, the longer ones are replaced by
+    the shortest: the footprint is that of the pixel's part on one island."""
+    ddx, ddy = _subsample_derivatives(geometry, rows, geometry.uv, _wrap_delta)
+    s = int(round(math.sqrt(geometry.num_subsamples)))
+    if s < 3:
+        return ddx, ddy
+    v = geometry.uv[rows].reshape(len(rows), s, s, 2)                  # [iy, ix]
+    for axis, out in ((2, ddx), (1, ddy)):
+        d = _wrap_delta(np.diff(v, axis=axis))                          # consecutive differences along x or y
+        if axis == 1:
+            d = np.swapaxes(d, 1, 2)                                    # [pixel, line, step, 2]
+        norm = np.linalg.norm(d, axis=-1)
+        short = np.min(norm, axis=2, keepdims=True)
+        seam = norm > UV_SEAM_RATIO * short + 1e-12
+        bad = np.flatnonzero(seam.any(axis=(1, 2)))
+        if bad.size:
+            k = np.argmin(norm[bad], axis=2)                            # the shortest step of each line
+            ref = np.take_along_axis(d[bad], k[:, :, None, None], axis=2)
+            fixed = np.where(seam[bad][..., None], ref, d[bad])
+            out[bad] = fixed.sum(axis=2).mean(axis=1) / ((s - 1) / s)
+    return ddx, ddy
 
 
 def texture_size_for(geometries, rows_list):
@@ -1327,8 +1366,30 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         signal = B_ * float(np.sum(y_))
         return (signal > 5.0 * sig_noise) & (signal > 0.05 * A * np.maximum(x_.sum(1), 0))
 
+    def interface_colour(y_):
+        """Whether y could be an interface reflection's band values (:data:`INTERFACE_NEGATIVE_SHARE`)."""
+        return float(np.sum(y_)) > 0 and float(np.min(y_)) >= -INTERFACE_NEGATIVE_SHARE * float(np.max(y_))
+
+    def lobe_confirmed(B_, y_):
+        """Whether the regions grown on the values less this fit's interface (step 2c) show a highlight. Asked
+        when the raw-grown regions explain the image (χ² gate) and find none: a real lobe then returns once its
+        pixels are no longer regions of their own; a lobe fitted to what the bodies miss does not."""
+        alt_ = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0,
+                           interface=B_[:, None] * np.maximum(y_, 0.0)[None, :])
+        found = int(highlight_pixels(alt_[5], alt_[3], alt_[2]).sum()) >= 5 and interface_colour(alt_[3])
+        return found or not alt_[8] <= REGION_MAX_CHI2
+
+    def negative_band(y_):
+        k = int(np.argmin(y_))
+        return f"its colour is negative in {camera.band_names[k]} ({y_[k] / max(float(np.max(y_)), 1e-300):.0%} " \
+               "of its largest band)"
+
+    refused = []                      # lobes found but not taken as a highlight, and why
     hl = highlight_pixels(B, y, xs)
-    gamma_ok = int(hl.sum()) >= 5 and float(np.sum(y)) > 0
+    y_share_blocks = float(np.min(y) / np.max(y)) if float(np.max(y)) > 0 else math.nan
+    gamma_ok = int(hl.sum()) >= 5 and interface_colour(y)
+    if int(hl.sum()) >= 5 and float(np.sum(y)) > 0 and not gamma_ok:
+        refused.append(f"the block fit's (γ {gamma:.3g} rad): {negative_band(y)}")
     highlight_fit = "blocks"
 
     # step 2b: the lobe as a level excess over each region's body; it decides when the block fit finds no
@@ -1356,6 +1417,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     n_hl_regions = 0
     gamma_blocks = float(gamma) if gamma_ok else None
     region = region_interface = None
+    regions_silent = False            # the region fit explains the image and finds no highlight
     if HIGHLIGHT_FIT == "regions" or (HIGHLIGHT_FIT == "blocks" and REGION_FIT):
         se_blocks = _gamma_rel_se(fit, seg, w, r, gamma, n, 3 if AFFINE else 1) if gamma_ok else math.inf
         region = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0)
@@ -1363,7 +1425,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         hl_r = highlight_pixels(Br, yr, xr)
         n_hl_regions = int(hl_r.sum())
         better = not gamma_ok or REGION_SE_RATIO * se_regions < se_blocks
-        if n_hl_regions >= 5 and float(np.sum(yr)) > 0 and (HIGHLIGHT_FIT == "regions" or (
+        if n_hl_regions >= 5 and interface_colour(yr) and (HIGHLIGHT_FIT == "regions" or (
                 chi2_regions <= REGION_MAX_CHI2 and better)):
             if gamma_ok:
                 # the regions grown again on the values less the block fit's interface: a sphere's steep lobe cuts
@@ -1372,7 +1434,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
                 iface = B[:, None] * np.maximum(y, 0.0)[None, :]
                 alt = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0, interface=iface)
                 hl_a = highlight_pixels(alt[5], alt[3], alt[2])
-                if alt[8] <= REGION_MAX_CHI2 and alt[9] < se_regions and int(hl_a.sum()) >= 5:
+                if alt[8] <= REGION_MAX_CHI2 and alt[9] < se_regions and int(hl_a.sum()) >= 5 \
+                        and interface_colour(alt[3]):
                     region, region_interface, hl_r = alt, iface, hl_a
                     gamma_regions, nr, xr, yr, rr_, Br, seg_r, w_r, chi2_regions, se_regions = region
                     n_hl_regions = int(hl_r.sum())
@@ -1380,10 +1443,14 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
             highlight_fit = "regions"
         else:
             region = None
-    region_summary = {"gamma_blocks": gamma_blocks,
+            regions_silent = chi2_regions <= REGION_MAX_CHI2 and n_hl_regions < 5
+            if gamma_ok and regions_silent and not lobe_confirmed(B, y):
+                refused.append(f"the block fit's (γ {gamma:.3g} rad): not seen by the regions grown without it")
+                gamma_ok = False
+    region_summary = {"gamma_blocks": gamma_blocks, "y_min_share_blocks": y_share_blocks,
                       "gamma_regions": gamma_regions, "gamma_rel_se_blocks": se_blocks,
                       "gamma_rel_se_regions": se_regions, "regions_chi2": chi2_regions,
-                      "highlight_pixels_regions": n_hl_regions,
+                      "highlight_pixels_regions": n_hl_regions, "refused": refused,
                       "regions_grown_on": "raw" if region_interface is None else "body (less the block fit's interface)"}
     if region is not None:
         body_angle = _angle(xs, y, hl)
@@ -1395,8 +1462,15 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         body_angle = angle_level if math.isnan(angle_blocks) else max(angle_level, angle_blocks)
         if (not gamma_ok or HIGHLIGHT_FIT == "level" or body_angle <= NEUTRAL_BODY_DEG) \
                 and int(hl_l.sum()) >= 5 and float(np.sum(yl)) > 0:
-            gamma, n, xs, y, r, B, hl, gamma_ok = gl, nl, xl, yl, rl, Bl, hl_l, True
-            highlight_fit = "level"
+            if not interface_colour(yl):
+                refused.append(f"the level fit's (γ {gl:.3g} rad): {negative_band(yl)}")
+                level = None
+            elif regions_silent and not lobe_confirmed(Bl, yl):
+                refused.append(f"the level fit's (γ {gl:.3g} rad): not seen by the regions grown without it")
+                level = None
+            else:
+                gamma, n, xs, y, r, B, hl, gamma_ok = gl, nl, xl, yl, rl, Bl, hl_l, True
+                highlight_fit = "level"
         else:
             level = None
     else:
@@ -1425,8 +1499,16 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         warnings.append(f"n is not determined: the highlight spans only {span:.1f}° of θQ "
                         f"(< {MIN_THETA_Q_SPAN_DEG:g}°), so only β·F is seen; n = {n0:g} assumed")
     if not gamma_ok:
-        warnings.append(f"no highlight visible ({int(hl.sum())} highlight pixel(s)): γ and β are not determined; "
-                        f"γ = {gamma0:g} rad assumed, β = 0")
+        if refused:
+            warnings.append("no highlight: the lobes fitted are taken as shading or texture that the bodies miss, "
+                            "not an interface reflection (" + "; ".join(refused) + "); γ and β are not "
+                            f"determined, γ = {gamma0:g} rad assumed, β = 0")
+        else:
+            warnings.append(f"no highlight visible ({int(hl.sum())} highlight pixel(s)): γ and β are not "
+                            f"determined; γ = {gamma0:g} rad assumed, β = 0")
+        if refused:
+            hl = np.zeros_like(hl)
+            highlight_fit = "none"
         gamma, n = gamma0, n0
         B = fit.B(gamma, n)
         y = np.zeros(camera.num_bands)
