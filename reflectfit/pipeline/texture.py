@@ -55,8 +55,9 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
 4. **noise model** — var(m_pk) = a m_pk + b (photon + read noise), a, b ≥ 0 fitted to the binned median squared
    residuals of the segment fit.
 5. **texels** — each pixel's footprint in UV (its centre and the UV Jacobian from its 3×3 sub-samples, taken on
-   one island where the pixel spans a UV seam, :func:`_pixel_uv_jacobian`) is covered by an n × n grid of points dense enough to hit every texel under it; a pixel gives its x_p to those
-   texels in proportion to the points. A texel's x_t is the inverse-variance weighted mean of its pixels' (it can
+   one island where the pixel spans a UV seam, :func:`_pixel_uv_jacobian`) is covered by an n × n grid of
+   points dense enough to hit every texel under it; a pixel gives its x_p to those texels in proportion to the
+   points. A texel's x_t is the inverse-variance weighted mean of its pixels' (it can
    be deconvolved — each pixel sees the mean of the texels under its footprint, so pooling blurs a boundary over
    a pixel — by :data:`DECONV_ITERATIONS` SIRT iterations x_t ← x_t + pool(x_p − mean of x_t under p), Gilbert
    1972; off by default, see there); ``seen`` is the UV area those pixels cover in it over the texel's area, at
