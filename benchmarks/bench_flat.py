@@ -19,7 +19,12 @@ rendered with ``reflectfit render``, truth and estimate alike:
   reflectances, a smooth synthetic lamp, the alt camera), ``disk-rings`` (sharp rings of four synthetic
   reflectances, a phosphor LED, the shifted camera) and ``panel-cells`` (16 Voronoi cells on the oblique panel, a
   smooth synthetic lamp, the alt camera). The synthetic spectra are drawn with seeds 777–780, which no setting was
-  chosen on (benchmarks/synthetic_spectra.py).
+  chosen on (benchmarks/synthetic_spectra.py);
+* **dev, the painted box** — an OBJ mesh with a UV atlas of six islands (``reflectfit.painted.write_box_obj``;
+  each face a ground, a band and a disc of nine synthetic reflectances of seed 781, a smooth synthetic lamp, the
+  default camera): ``box-lit`` (a highlight on the front face, the side faces at grazing view) and ``box-dark``
+  (lit from the camera, no highlight: the command must say so rather than fit a lobe; E is then the scene file's
+  placeholder). Run first as probes; they found the UV-seam footprint and the false lobe that were then fixed.
 
 Printed per case: the command's decision and ``diagnostics.highlight_fit``, γ error, E's spectral angle and
 white-point ΔE00, texel ΔE00 under D65 (one global scale; texels fully seen inside one colour region, then all
@@ -60,9 +65,23 @@ CAMERAS = {"default": REPO / "scenes" / "cameras" / "default_six_band.csv",
 
 
 # -- scenes ----------------------------------------------------------------------------------------------------
+#: The painted boxes (an OBJ mesh with a UV atlas, :func:`reflectfit.painted.write_box_obj`): the box's rotation
+#: (extrinsic x, y, z, degrees) and the light's position. ``box-lit``: the front face 15° from the mirror direction
+#: (a highlight on it), the two side faces at grazing view; ``box-dark``: lit from the camera, the faces 31° and 71°
+#: from the mirror direction, so no highlight at all.
+BOXES = {"box-lit": ((6.03, -12.2, -167.09), (1.2, 0.3, 5.0)),
+         "box-dark": ((16.8, -37.76, 44.08), (0.004, -1.489, 5.294))}
+
+
 def _scene_text(kind):
     text = TILE.read_text()
-    if kind == "disk":
+    if kind in BOXES:                            # the OBJ box.obj beside the scene file
+        text = re.sub(r'<shape type="rectangle">.*?</shape>', '<shape type="obj">\n        <string name="filename" '
+                      'value="box.obj"/>\n        <boolean name="face_normals" value="true"/>\n        <ref '
+                      'id="object"/>\n    </shape>', text, flags=re.S)
+        x, y, z = BOXES[kind][1]
+        text = re.sub(r'<point name="position"[^/]*/>', f'<point name="position" x="{x}" y="{y}" z="{z}"/>', text)
+    elif kind == "disk":
         text = text.replace('<shape type="rectangle">', '<shape type="disk">')
     elif kind == "panel":                        # seen more obliquely, the light above the camera
         text = text.replace('origin="0, -1.5, 5.5"', 'origin="0, -3.2, 4.4"')
@@ -197,6 +216,23 @@ def _rings():
         dict(alpha=0.3, beta=2.5, gamma=0.12)
 
 
+def _box():
+    """The box's six faces painted each with a ground, a band and a disc, of nine synthetic reflectances (seed
+    781), on the atlas of :func:`reflectfit.painted.box_atlas_faces`; a smooth synthetic lamp (seed 781)."""
+    from synthetic_spectra import smooth_lamps, smooth_reflectances
+
+    from reflectfit.painted import box_atlas_faces
+
+    spec = np.stack([np.interp(WL, GRID_NM, r) for r in smooth_reflectances(9, 781)])
+    face, s, t = box_atlas_faces(768, 512)
+    lab = np.where(face >= 0, face % 4, 0)
+    lab[(face >= 0) & (t > 0.62) & (t < 0.74)] = 4 + face[(face >= 0) & (t > 0.62) & (t < 0.74)] % 2
+    disc = (face >= 0) & ((s - 0.35) ** 2 + (t - 0.35) ** 2 < 0.15 ** 2)
+    lab[disc] = 6 + face[disc] % 3
+    return spec[lab], _lamp(smooth_lamps(4, 781)[3], "synthetic smooth lamp (seed 781, #4)"), \
+        dict(alpha=0.35, beta=2.5, gamma=0.12)
+
+
 def _panel_cells():
     from synthetic_spectra import smooth_lamps
 
@@ -220,6 +256,9 @@ CASES = [
     ("tile-text", "fresh", "tile", "alt", _text),
     ("disk-rings", "fresh", "disk", "shifted", _rings),
     ("panel-cells", "fresh", "panel", "alt", _panel_cells),
+    # a painted box (probes that found the UV-seam footprint and the false lobe without a highlight; dev)
+    ("box-lit", "dev", "box-lit", "default", _box),
+    ("box-dark", "dev", "box-dark", "default", _box),
 ]
 
 
@@ -238,6 +277,10 @@ def run_case(name, kind, camera_name, make, d):
     tex.write(d / "truth.exr")
     write_params(d / "truth.json", ModelParams(n=1.5, reflectance=tex, illuminant=E, **geo))
     scene, view = d / "scene.xml", d / "view.xml"
+    if kind in BOXES:
+        from reflectfit.painted import write_box_obj
+
+        write_box_obj(d / "box.obj", BOXES[kind][0])
     scene.write_text(_scene_text(kind))
     view.write_text(_new_view(scene.read_text()))
     cam = ["--camera", cam_path]

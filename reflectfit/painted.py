@@ -234,3 +234,55 @@ def raster_truth_function(texture):
 
 
 __all__.append("raster_truth_function")
+
+
+#: The island of face k of :func:`write_box_obj`'s UV atlas: column k mod 3, row k // 3 of a 3 × 2 grid (in the
+#: OBJ's vt coordinates, which Mitsuba's loader flips in v), each a square within a margin of BOX_UV_MARGIN.
+BOX_UV_MARGIN = 0.02
+#: Face k's outward normal, then its two edge directions (s, t) with s × t = normal (the box's local frame).
+BOX_FACES = (((0, 0, 1), (1, 0, 0), (0, 1, 0)), ((1, 0, 0), (0, 0, -1), (0, 1, 0)),
+             ((0, 1, 0), (1, 0, 0), (0, 0, -1)), ((-1, 0, 0), (0, 0, 1), (0, 1, 0)),
+             ((0, -1, 0), (1, 0, 0), (0, 0, 1)), ((0, 0, -1), (-1, 0, 0), (0, 1, 0)))
+
+
+def write_box_obj(path, euler_xyz_deg, *, half_size=0.75):
+    """Write a box (a cube of side 2 ``half_size``, scene units, centred at the origin) as a Wavefront OBJ with a
+    UV atlas of six islands (:data:`BOX_FACES`, :data:`BOX_UV_MARGIN`), turned by the extrinsic x, y, z rotation
+    ``euler_xyz_deg`` (degrees): a painted package, whose UV seams run along every edge. Load it in Mitsuba
+    with ``face_normals`` true (flat faces)."""
+    from scipy.spatial.transform import Rotation
+
+    rot = Rotation.from_euler("xyz", euler_xyz_deg, degrees=True)
+    m = BOX_UV_MARGIN
+    v, vt, f = [], [], []
+    for k, (n, a, b) in enumerate(BOX_FACES):
+        n, a, b = (np.array(e, float) for e in (n, a, b))
+        u0, v0 = (k % 3) / 3 + m, (k // 3) / 2 + m
+        du, dv = 1 / 3 - 2 * m, 1 / 2 - 2 * m
+        for s, t in ((0, 0), (1, 0), (1, 1), (0, 1)):
+            v.append(rot.apply(half_size * (n + (2 * s - 1) * a + (2 * t - 1) * b)))
+            vt.append((u0 + s * du, v0 + t * dv))
+        f += [(4 * k, 4 * k + 1, 4 * k + 2), (4 * k, 4 * k + 2, 4 * k + 3)]
+    lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in v] + [f"vt {s:.6f} {t:.6f}" for s, t in vt]
+    lines += ["f " + " ".join(f"{i + 1}/{i + 1}" for i in tri) for tri in f]
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines) + "\n")
+
+
+def box_atlas_faces(width, height):
+    """Face index (0–5, −1 in the margins) and the face's own coordinates (s, t) in 0..1 of each texel of a
+    ``width`` × ``height`` texture on :func:`write_box_obj`'s atlas, in the texture array's rows (arrays (H, W))."""
+    U, V = np.meshgrid((np.arange(width) + 0.5) / width, (np.arange(height) + 0.5) / height)
+    V = 1.0 - V                                       # array row 0 is the OBJ's vt = 1 (measured on a render)
+    face = np.full(U.shape, -1)
+    s, t = np.zeros(U.shape), np.zeros(U.shape)
+    m = BOX_UV_MARGIN
+    for k in range(6):
+        ls = (U - (k % 3) / 3 - m) / (1 / 3 - 2 * m)
+        lt = (V - (k // 3) / 2 - m) / (1 / 2 - 2 * m)
+        inside = (ls >= 0) & (ls < 1) & (lt >= 0) & (lt < 1)
+        face[inside], s[inside], t[inside] = k, ls[inside], lt[inside]
+    return face, s, t
+
+
+__all__ += ["write_box_obj", "box_atlas_faces", "BOX_FACES", "BOX_UV_MARGIN"]

@@ -333,29 +333,6 @@ def test_flat_object_from_two_captures_is_fitted_over_both_captures_regions(tmp_
     assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)
 
 
-def _box_obj(path, euler_xyz_deg, half=0.75):
-    """A box mesh (OBJ) with a UV atlas of six islands (3 × 2, each a square with a 0.02 margin), turned by the
-    extrinsic x, y, z rotation ``euler_xyz_deg`` (degrees)."""
-    from scipy.spatial.transform import Rotation
-
-    rot = Rotation.from_euler("xyz", euler_xyz_deg, degrees=True)
-    faces = [((0, 0, 1), (1, 0, 0), (0, 1, 0)), ((1, 0, 0), (0, 0, -1), (0, 1, 0)),
-             ((0, 1, 0), (1, 0, 0), (0, 0, -1)), ((-1, 0, 0), (0, 0, 1), (0, 1, 0)),
-             ((0, -1, 0), (1, 0, 0), (0, 0, 1)), ((0, 0, -1), (-1, 0, 0), (0, 1, 0))]
-    v, vt, f = [], [], []
-    for k, (n, a, b) in enumerate(faces):
-        n, a, b = (np.array(e, float) for e in (n, a, b))
-        u0, v0 = (k % 3) / 3 + 0.02, (k // 3) / 2 + 0.02
-        du, dv = 1 / 3 - 0.04, 1 / 2 - 0.04
-        for s, t in ((0, 0), (1, 0), (1, 1), (0, 1)):
-            v.append(rot.apply(half * (n + (2 * s - 1) * a + (2 * t - 1) * b)))
-            vt.append((u0 + s * du, v0 + t * dv))
-        f += [(4 * k, 4 * k + 1, 4 * k + 2), (4 * k, 4 * k + 2, 4 * k + 3)]
-    lines = [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in v] + [f"vt {s:.6f} {t:.6f}" for s, t in vt]
-    lines += ["f " + " ".join(f"{i + 1}/{i + 1}" for i in tri) for tri in f]
-    path.write_text("\n".join(lines) + "\n")
-
-
 def test_box_without_highlight_gets_no_false_lobe(tmp_path):
     """A painted box (an OBJ mesh with a UV atlas, flat faces) lit from the camera, its faces 30° and more from the
     mirror direction: the capture has no highlight. The blocks and the level fit each found a broad lobe there
@@ -367,6 +344,7 @@ def test_box_without_highlight_gets_no_false_lobe(tmp_path):
     import sys
 
     from reflectfit.forward import simulate
+    from reflectfit.painted import write_box_obj
     from reflectfit.params import ModelParams
     from reflectfit.pipeline.texture import estimate_texture
     from reflectfit.sensors import default_camera
@@ -376,7 +354,7 @@ def test_box_without_highlight_gets_no_false_lobe(tmp_path):
     sys.path.insert(0, str(REPO / "benchmarks"))
     import synthetic_spectra
 
-    _box_obj(tmp_path / "box.obj", (16.8, -37.76, 44.08))
+    write_box_obj(tmp_path / "box.obj", (16.8, -37.76, 44.08))
     text = (REPO / "scenes" / "painted_tile.xml").read_text()
     text = re.sub(r'<shape type="rectangle">.*?</shape>',
                   f'<shape type="obj"><string name="filename" value="{tmp_path / "box.obj"}"/>'
@@ -384,7 +362,8 @@ def test_box_without_highlight_gets_no_false_lobe(tmp_path):
     text = re.sub(r'<point name="position"[^/]*/>', '<point name="position" x="0.004" y="-1.489" z="5.294"/>', text)
     scene = tmp_path / "box.xml"
     scene.write_text(text)
-    # the atlas painted per face: a ground, a band and a disc, of nine synthetic reflectances; a smooth lamp
+    # each island painted with a ground, a band and a disc of nine synthetic reflectances (laid out in the
+    # array's rows as the OBJ's vt, so mirrored in v on the box); a smooth lamp
     R9 = synthetic_spectra.smooth_reflectances(9, 781)
     U, V = np.meshgrid((np.arange(768) + 0.5) / 768, (np.arange(512) + 0.5) / 512)
     lab = np.zeros(U.shape, int)
@@ -433,3 +412,42 @@ def test_pixel_footprint_across_a_uv_seam_is_one_islands():
     for p in range(4):
         np.testing.assert_allclose(ddx[p], J[:, 0], atol=1e-12, err_msg=f"pixel {p}")
         np.testing.assert_allclose(ddy[p], J[:, 1], atol=1e-12, err_msg=f"pixel {p}")
+
+
+def test_box_atlas_faces_match_the_mesh_as_mitsuba_loads_it(tmp_path):
+    """painted.write_box_obj's atlas as the pipeline sees it: every pixel on the box's front face (its normal the
+    turned +z) has UVs whose texel (row = v H, column = u W, as the pipeline pools) lies in face 0's island of
+    painted.box_atlas_faces, and the face's own coordinates grow along its edges — the convention the bench's
+    painted box is painted in (Mitsuba's OBJ loader takes v = 1 − vt)."""
+    import re
+
+    from scipy.spatial.transform import Rotation
+
+    from reflectfit.forward import load_scene
+    from reflectfit.painted import box_atlas_faces, write_box_obj
+    from reflectfit.pipeline.geometry import pixel_geometry
+    from reflectfit.sensors import default_camera
+
+    euler = (16.8, -37.76, 44.08)
+    write_box_obj(tmp_path / "box.obj", euler)
+    text = (REPO / "scenes" / "painted_tile.xml").read_text() \
+        .replace('name="width" value="256"', 'name="width" value="64"') \
+        .replace('name="height" value="192"', 'name="height" value="48"')
+    text = re.sub(r'<shape type="rectangle">.*?</shape>', '<shape type="obj"><string name="filename" '
+                  'value="box.obj"/><boolean name="face_normals" value="true"/><ref id="object"/></shape>', text,
+                  flags=re.S)
+    (tmp_path / "box.xml").write_text(text)
+    g = pixel_geometry(load_scene(tmp_path / "box.xml", default_camera()), subsamples=1)
+    rot = Rotation.from_euler("xyz", euler, degrees=True)
+    front = g.normal[:, 0, :] @ rot.apply([0.0, 0.0, 1.0]) > 0.999
+    assert front.sum() > 200, front.sum()
+    W, H = 768, 512
+    face, s, t = box_atlas_faces(W, H)
+    uv = g.uv[front, 0, :]
+    row, col = (uv[:, 1] * H).astype(int), (uv[:, 0] * W).astype(int)
+    assert np.all(face[row, col] == 0), np.unique(face[row, col], return_counts=True)
+    # s runs along the face's first edge direction (turned +x), t along the second (turned +y)
+    p = g.position[front, 0, :]
+    for coord, axis in ((s[row, col], (1.0, 0.0, 0.0)), (t[row, col], (0.0, 1.0, 0.0))):
+        along = p @ rot.apply(axis)
+        assert np.corrcoef(coord, along)[0, 1] > 0.99

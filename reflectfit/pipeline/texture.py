@@ -1509,7 +1509,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
                             f"determined; γ = {gamma0:g} rad assumed, β = 0")
         if refused:
             hl = np.zeros_like(hl)
-            highlight_fit = "none"
+        highlight_fit = "none"
         gamma, n = gamma0, n0
         B = fit.B(gamma, n)
         y = np.zeros(camera.num_bands)
