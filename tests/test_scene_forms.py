@@ -291,3 +291,32 @@ def test_simulate_accepts_what_estimate_refuses_only_for_good_reasons(tmp_path, 
     path.write_text(scene_xml(SPHERE.format(sid="", bsdf=bsdf), top=top, lights=()))
     with pytest.raises(InputError, match="no emitter"):
         load_scene(path, camera)
+
+
+@pytest.mark.parametrize("integrator", ['<integrator type="direct"><integer name="emitter_samples" value="4"/>'
+                                        '</integrator>',
+                                        '<integrator type="direct"><integer name="shading_samples" value="3"/>'
+                                        '</integrator>'])
+def test_direct_integrator_with_several_emitter_samples(tmp_path, camera, truth, reference, integrator):
+    """A scene whose ``direct`` integrator takes several emitter samples (``emitter_samples`` or
+    ``shading_samples``): Mitsuba 3 adds each sample of a point light at full weight (mitsuba3 issue #1861), so the
+    scene rendered 4 or 3 times too bright and a real capture estimated with it came out wrong (a sphere: γ −38 %,
+    re-render RMSE 0.31). reflectfit renders it with one emitter sample and says so in one warning; a capture made
+    with the plain integrator is then estimated as with the plain scene (within :func:`_check`'s tolerances),
+    and the scene renders as the plain one does (mean over the image within 2 %: 64 spp on 48×36 pixels, a Monte
+    Carlo error of a few tenths of a percent; without the change the ratio is 4 or 3)."""
+    from reflectfit.forward.render import render_bands
+
+    top, bsdf = FORMS["ref"]
+    plain = tmp_path / "plain.xml"
+    plain.write_text(scene_xml(SPHERE.format(sid="", bsdf=bsdf), top=top))
+    many = tmp_path / "many.xml"
+    many.write_text(scene_xml(SPHERE.format(sid="", bsdf=bsdf), top=top, integrator=integrator))
+    with pytest.warns(UserWarning, match=r"emitter samples \([34]\) set to 1.*#1861"):
+        loaded = load_scene(str(many), camera, truth)
+    ratio = float(np.mean(render_bands(loaded, spp=64))) / float(np.mean(render_bands(
+        load_scene(str(plain), camera, truth), spp=64)))
+    assert abs(ratio - 1) < 0.02, ratio
+    image, _, _ = simulate(str(plain), camera, truth, spp=512, seed=3)
+    result = estimate([image], [str(many)], camera, refine_iterations=4, refine_spp=4, progress=False)
+    _check(result, truth, reference)

@@ -94,6 +94,45 @@ def _substitute_defaults(root, overrides):
             root.remove(el)
 
 
+def _one_emitter_sample(root, path):
+    """Set the emitter samples of every ``direct`` integrator to 1 when the scene has point or spot lights.
+
+    Mitsuba 3's ``direct`` integrator adds each of its ``emitter_samples`` samples of a delta light (point, spot)
+    at full weight instead of 1/N (mitsuba3 issue #1861), so with N > 1 — set directly or through
+    ``shading_samples`` — those lights render N times too bright: unlike a real capture and unlike reflectfit's
+    classical model, so the renders, the re-render check and the refinement would disagree with the fit (on a
+    sphere with N = 4: γ 38 % off, the re-render's relative RMSE 0.31). One sample is exact for a delta light;
+    BSDF samples never hit one. Warns once (one line) when it changes a scene."""
+    if not any(e.get("type") in ("point", "spot") for e in root.iter("emitter")):
+        return
+    for el in root.iter("integrator"):
+        if el.get("type") != "direct":
+            continue
+        values = {c.get("name"): c for c in el if c.tag == "integer" and c.get("name") in
+                  ("emitter_samples", "shading_samples", "bsdf_samples")}
+        try:
+            n = int(values.get("emitter_samples", values.get("shading_samples")).get("value")) \
+                if ("emitter_samples" in values or "shading_samples" in values) else 1
+        except (TypeError, ValueError):
+            continue                                   # Mitsuba reports a malformed value itself
+        if n <= 1:
+            continue
+        shading = values.pop("shading_samples", None)
+        if shading is not None:                        # it stood for both: keep its BSDF half
+            el.remove(shading)
+            if "bsdf_samples" not in values:
+                el.append(ET.fromstring(f'<integer name="bsdf_samples" value="{shading.get("value")}"/>'))
+        if "emitter_samples" in values:
+            values["emitter_samples"].set("value", "1")
+        else:
+            el.append(ET.fromstring('<integer name="emitter_samples" value="1"/>'))
+        import warnings
+
+        warnings.warn(f"{path}: the direct integrator's emitter samples ({n}) set to 1: Mitsuba 3 weights each "
+                      "sample of a point or spot light fully (mitsuba3 issue #1861), which would render them "
+                      f"{n} times too bright")
+
+
 def _int_child(el, name, default):
     for child in el:
         if child.tag == "integer" and child.get("name") == name:
@@ -461,6 +500,7 @@ def load_scene(path, camera, params=None, *, illuminant=None, defaults=None, int
         for el in [c for c in root if c.tag == "integrator"]:
             root.remove(el)
         root.insert(0, ET.fromstring(f'<integrator type="{integrator}"/>'))
+    _one_emitter_sample(root, path)
 
     xml = ET.tostring(root, encoding="unicode")
     try:
