@@ -1,6 +1,7 @@
 """Captures from camera frames: a filter-wheel camera's per-band frames, darks and flats (SPEC §6).
 
-Defines :class:`Manifest`, :func:`read_manifest`, :func:`read_frame`, :func:`assemble`, :func:`read_capture`,
+Defines :class:`Manifest`, :func:`read_manifest`, :func:`read_frame`, :func:`assemble`, :func:`band_shifts`,
+:func:`read_capture`,
 :func:`write_capture` and :data:`VALID_CHANNEL`.
 
 A multi-band camera built from a monochrome sensor behind a filter wheel delivers one frame per filter, each
@@ -31,8 +32,20 @@ integer or float32, one channel) and OpenEXR (one channel). The assembled captur
 channel per band and a channel ``valid`` (1 usable, 0 saturated or masked by the flat); :func:`read_capture`
 reads such an EXR — or a manifest directly — for every command that takes a capture.
 
+Band-to-band registration: each filter of a wheel can displace the image by a fraction of a pixel (its
+thickness and tilt, the optics' lateral colour). :func:`band_shifts` measures each band's displacement from the
+reference band by phase correlation (``skimage.registration.phase_cross_correlation``, upsampled to 1/20 pixel;
+Guizar-Sicairos et al. 2008); :func:`assemble` warns when one exceeds :data:`REGISTRATION_WARN_PX` and, with
+``register=True``, moves each band onto the reference (cubic spline) and marks the pixels the move leaves without
+data invalid. A textured object needs it most: a displaced band paints a colour fringe along every boundary.
+
 Bad input (a band missing or extra, frames of different sizes, an unreadable frame, a value above the white
 level, a flat of zeros, an exposure or gain ≤ 0) raises a one-line :class:`~reflectfit.errors.InputError`.
+
+References
+----------
+Guizar-Sicairos, M., Thurman, S. T. & Fienup, J. R. (2008). Efficient subpixel image registration algorithms.
+Optics Letters 33(2), 156–158.
 """
 
 import json
@@ -45,7 +58,8 @@ import numpy as np
 from .._files import require_readable
 from ..errors import InputError
 
-__all__ = ["Manifest", "FrameSpec", "AssembledCapture", "read_manifest", "read_frame", "assemble",
+__all__ = ["Manifest", "FrameSpec", "AssembledCapture", "read_manifest", "read_frame", "assemble", "band_shifts",
+           "REGISTRATION_WARN_PX",
            "read_capture", "write_capture", "is_manifest", "manifest_camera_of", "VALID_CHANNEL", "MIN_FLAT"]
 
 #: Name of the EXR channel that marks usable pixels (1) and saturated or flat-masked ones (0).
@@ -248,6 +262,11 @@ class AssembledCapture:
     band_names : list of str
     saturated, flat_masked : arrays of shape (H, W), bool
     white_level : float
+    shifts : array of shape (K, 2)
+        Each band's displacement from the reference band (:func:`band_shifts`), (rows, columns) in pixels: the
+        shift that moves the band onto the reference.
+    registered : bool
+        Whether the bands were moved by ``shifts`` (``assemble(..., register=True)``).
     """
 
     bands: np.ndarray
@@ -256,6 +275,8 @@ class AssembledCapture:
     saturated: np.ndarray
     flat_masked: np.ndarray
     white_level: float
+    shifts: np.ndarray = None
+    registered: bool = False
 
 
 def manifest_camera_of(paths):
@@ -268,7 +289,78 @@ def manifest_camera_of(paths):
     return None
 
 
-def assemble(manifest, band_names=None):
+#: A band displaced from the reference band by more than this (pixels, along rows or columns) is reported.
+REGISTRATION_WARN_PX = 0.2
+#: A measured displacement counts only if moving the band by it removes at least this share of the band's
+#: variance that the reference does not explain (1 − r² over the frame's interior).
+REGISTRATION_MIN_GAIN = 0.2
+
+
+def band_shifts(bands, *, reference=None):
+    """Each band's displacement from a reference band, by phase correlation (Guizar-Sicairos et al. 2008).
+
+    Parameters
+    ----------
+    bands : array of shape (H, W, K)
+        Band values (any units).
+    reference : int, optional
+        Index of the reference band; default the band with the largest total signal.
+
+    Returns
+    -------
+    shifts : array of shape (K, 2)
+        (rows, columns) in pixels, to 1/20 pixel: the shift that moves band k onto the reference
+        (``scipy.ndimage.shift`` convention); 0 for the reference.
+    reference : int
+    """
+    from scipy.ndimage import shift as nd_shift
+    from skimage.filters import window
+    from skimage.registration import phase_cross_correlation
+
+    b = np.asarray(bands, float)
+    H, W, K = b.shape
+    ref = int(np.argmax(b.reshape(-1, K).sum(0))) if reference is None else int(reference)
+    win = window("hann", (H, W))
+    inner = (slice(H // 8, H - H // 8), slice(W // 8, W - W // 8))
+
+    def unexplained(a, c):                            # 1 − r² of c against a over the frame's interior
+        a, c = a[inner].ravel(), c[inner].ravel()
+        r = np.corrcoef(a, c)[0, 1] if a.std() > 0 and c.std() > 0 else 1.0
+        return 1.0 - r * r
+
+    out = np.zeros((K, 2))
+    for k in range(K):
+        if k == ref or not np.any(b[..., k] != 0):
+            continue
+        s, _, _ = phase_cross_correlation(b[..., ref] * win, b[..., k] * win, upsample_factor=20,
+                                          normalization="phase")
+        # kept only if moving the band by it explains the reference better (by ≥ MIN_GAIN of what was left):
+        # on a frame without structure the correlation's peak is noise
+        if unexplained(b[..., ref], nd_shift(b[..., k], s, order=3, mode="nearest")) \
+                <= (1.0 - REGISTRATION_MIN_GAIN) * unexplained(b[..., ref], b[..., k]):
+            out[k] = s
+    return out, ref
+
+
+def _register(bands, valid, shifts):
+    """``bands`` with each band moved by its shift (cubic spline) and ``valid`` without the pixels a move leaves
+    without data (within the shift of the frame's edge) or that a saturated or masked pixel reaches."""
+    from scipy.ndimage import shift as nd_shift
+
+    H, W, K = bands.shape
+    out = bands.copy()
+    ok = valid.copy()
+    for k in range(K):
+        s = shifts[k]
+        if not np.any(np.abs(s) > 1e-3):
+            continue
+        out[..., k] = nd_shift(bands[..., k], s, order=3, mode="constant", cval=0.0)
+        reach = nd_shift((~valid).astype(float), s, order=1, mode="constant", cval=1.0)
+        ok &= reach < 1e-6
+    return out, ok
+
+
+def assemble(manifest, band_names=None, *, register=False):
     """Assemble the band values of a capture from its frames (SPEC §6; see the module docstring).
 
     Parameters
@@ -276,6 +368,9 @@ def assemble(manifest, band_names=None):
     manifest : str, Path or Manifest
     band_names : list of str, optional
         The camera's bands: the manifest must hold exactly these (default: the manifest's own bands).
+    register : bool
+        Move each band onto the reference band by its measured displacement (:func:`band_shifts`); without it
+        a displacement above :data:`REGISTRATION_WARN_PX` is only warned about.
 
     Returns
     -------
@@ -351,8 +446,21 @@ def assemble(manifest, band_names=None):
         bands[..., k] = v
     bands[flat_masked] = 0.0
     valid = ~(saturated | flat_masked)
+    shifts, ref = band_shifts(np.where(valid[..., None], bands, 0.0))
+    if register:
+        bands, valid = _register(bands, valid, shifts)
+    else:
+        worst = int(np.argmax(np.abs(shifts).max(axis=1)))
+        if np.abs(shifts[worst]).max() > REGISTRATION_WARN_PX:
+            import warnings
+
+            dy, dx = shifts[worst]
+            warnings.warn(f"{path}: the frame of band {names[worst]} is displaced from {names[ref]}'s by "
+                          f"({-dy:+.2f}, {-dx:+.2f}) pixels (rows, columns); colours along edges are then wrong "
+                          "(`reflectfit assemble --register` aligns the frames)")
     return AssembledCapture(bands=bands, valid=valid, band_names=names, saturated=saturated,
-                            flat_masked=flat_masked, white_level=float(white_level))
+                            flat_masked=flat_masked, white_level=float(white_level), shifts=shifts,
+                            registered=bool(register))
 
 
 def write_capture(path, capture):
