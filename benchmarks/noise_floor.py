@@ -57,6 +57,9 @@ Populations:
   Every reflectance's lamp (D65, A, FL11, LED-B3 in turn) is known exactly here, where the benchmark estimates it:
   more information, so a lower error than any estimator of the benchmark could reach with the same prior.
 
+The "ours" column is read from the full run recorded at the top of benchmarks/RESULTS_generalisation.md
+(:func:`ours_from_results`): rerun ``bench_generalisation.py`` first when the estimator has changed.
+
 Usage::
 
     PYTHONPATH=. python benchmarks/noise_floor.py [--quick] [--seeds N] [--train N] [--only lamps] > table.md
@@ -68,6 +71,7 @@ import argparse
 import os
 import sys
 import time
+from pathlib import Path
 
 for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ.setdefault(_var, "1")
@@ -95,46 +99,55 @@ NOISE = 0.02
 #: Noise-free Bayes bandwidths tried (log band units); the choice is made on validation draws.
 BANDWIDTHS = (0.002, 0.005, 0.01, 0.02)
 
-#: Our estimator's numbers (median / 90th), benchmarks/RESULTS_generalisation.md, full run of commit 3d2eb7a,
-#: cameras default / alt / shifted, at 2 % noise and noise-free.
-OURS = {
-    ("synthetic smooth", 0.02): {"angle": ((1.24, 2.36), (1.12, 2.06), (1.05, 2.11)),
-                                 "smoothed": ((1.07, 2.11), (0.95, 1.67), (0.84, 1.53)),
-                                 "white": ((0.97, 2.35), (0.85, 2.18), (1.01, 2.48))},
-    ("synthetic smooth", 0.0): {"angle": ((0.45, 1.14), (0.41, 1.15), (0.48, 1.24)),
-                                "smoothed": ((0.30, 0.79), (0.24, 0.66), (0.26, 0.72)),
-                                "white": ((0.05, 0.16), (0.05, 0.15), (0.04, 0.17))},
-    ("synthetic LED", 0.02): {"angle": ((5.58, 11.35), (6.10, 13.24), (5.92, 12.23)),
-                              "smoothed": ((1.82, 3.54), (1.96, 4.18), (2.05, 5.19)),
-                              "white": ((0.82, 2.19), (1.12, 3.23), (0.84, 2.17))},
-    ("synthetic LED", 0.0): {"angle": ((5.16, 10.89), (5.67, 13.11), (5.80, 11.93)),
-                             "smoothed": ((1.36, 3.48), (1.67, 3.68), (1.85, 4.98)),
-                             "white": ((0.46, 1.28), (0.85, 2.89), (0.48, 1.10))},
-    ("measured LOO", 0.02): {"angle": ((5.35, 23.68), (5.62, 24.40), (4.65, 23.48)),
-                             "smoothed": ((1.58, 5.69), (1.52, 6.44), (1.50, 8.16)),
-                             "white": ((1.48, 4.02), (1.46, 6.10), (1.33, 3.77))},
-    ("measured LOO", 0.0): {"angle": ((4.49, 25.05), (5.11, 24.70), (4.64, 27.50)),
-                            "smoothed": ((0.79, 5.87), (1.01, 6.73), (1.01, 8.78)),
-                            "white": ((0.39, 3.44), (0.69, 5.65), (0.48, 2.81))},
-    ("smooth measured", 0.02): {"angle": ((1.32, 4.08), (1.08, 3.37), (1.04, 3.39)),
-                                "smoothed": ((0.97, 2.25), (0.93, 1.89), (0.90, 1.81)),
-                                "white": ((0.70, 1.54), (0.69, 1.09), (0.94, 1.91))},
-    ("smooth measured", 0.0): {"angle": ((0.48, 2.78), (0.40, 3.24), (0.64, 3.18)),
-                               "smoothed": ((0.45, 1.22), (0.43, 1.36), (0.49, 1.78)),
-                               "white": ((0.13, 0.36), (0.08, 0.81), (0.15, 1.08))},
-    ("reflectances (all sets)", 0.02): {"d65": ((None, 3.18), (None, 2.78), (None, 3.23))},
-    ("reflectances (all sets)", 0.0): {"d65": ((None, 1.25), (None, 1.37), (None, 1.27))},
-    ("synthetic", 0.02): {"d65": ((1.517, 3.540), (1.387, 3.081), (1.582, 3.462))},
-    ("synthetic", 0.0): {"d65": ((0.466, 1.357), (0.534, 1.573), (0.448, 1.418))},
-    ("Munsell", 0.02): {"d65": ((1.233, 2.625), (1.066, 2.075), (1.216, 2.556))},
-    ("Munsell", 0.0): {"d65": ((0.256, 0.633), (0.326, 0.778), (0.324, 0.901))},
-    ("TM-30 R4880", 0.02): {"d65": ((1.524, 3.315), (1.305, 2.943), (1.423, 3.764))},
-    ("TM-30 R4880", 0.0): {"d65": ((0.515, 1.739), (0.575, 2.017), (0.619, 1.696))},
-    ("ColorChecker", 0.02): {"d65": ((1.041, 2.328), (0.887, 1.951), (0.893, 2.474))},
-    ("ColorChecker", 0.0): {"d65": ((0.260, 0.762), (0.322, 0.862), (0.351, 0.867))},
-    ("CIE TCS + CQS VS", 0.02): {"d65": ((1.170, 2.023), (0.917, 1.606), (0.993, 2.134))},
-    ("CIE TCS + CQS VS", 0.0): {"d65": ((0.324, 0.819), (0.258, 0.756), (0.190, 0.642))},
-}
+#: Where our estimator's numbers are read (:func:`ours_from_results`): the benchmark's recorded full run.
+RESULTS = Path(__file__).resolve().parent / "RESULTS_generalisation.md"
+CAMERA_ORDER = ("default", "alt", "shifted")
+
+
+def _cell(text):
+    """'1.24 / 2.36' → (1.24, 2.36); '—' or anything else → None."""
+    parts = [p.strip() for p in text.split("/")]
+    try:
+        return tuple(float(p) for p in parts) if len(parts) == 2 else None
+    except ValueError:
+        return None
+
+
+def ours_from_results(path=RESULTS):
+    """Our estimator's median / 90th numbers from the full run recorded at the top of ``path``
+    (benchmarks/RESULTS_generalisation.md): its "Illuminants" and "Reflectances" tables and, for all reflectance
+    sets together, the targets table. Returns {(set, noise): {metric: ((median, 90th) per camera of
+    :data:`CAMERA_ORDER`)}} (median ``None`` where only the 90th is recorded); {} when the file is missing."""
+    try:
+        lines = Path(path).read_text().splitlines()
+    except OSError:
+        return {}
+    out = {}
+    section = None
+    for line in lines:
+        if line.startswith("## "):
+            if section in ("Illuminants", "Reflectances") and line[3:].split()[0] not in ("Illuminants",
+                                                                                        "Reflectances"):
+                break                                  # the full run's tables end where another section begins
+            section = line[3:].split()[0]
+            continue
+        cells = [c.strip() for c in line.strip().strip("|").split("|")]
+        if section == "Targets" and cells[0].startswith("reflectances (all sets): ΔE00 D65 90th"):
+            noise = 0.02 if "2 % noise" in cells[0] else 0.0
+            values = [float(v) for v in cells[2].split("/")]
+            out[("reflectances (all sets)", noise)] = {"d65": tuple((None, v) for v in values)}
+        elif section in ("Illuminants", "Reflectances") and len(cells) > 6 and cells[1] in CAMERA_ORDER \
+                and cells[2] in ("0%", "2%"):
+            noise = 0.02 if cells[2] == "2%" else 0.0
+            metrics = {"angle": cells[4], "smoothed": cells[5], "white": cells[6]} if section == "Illuminants" \
+                else {"d65": cells[5]}
+            entry = out.setdefault((cells[0], noise), {})
+            for metric, text in metrics.items():
+                per_cam = list(entry.get(metric, (None,) * len(CAMERA_ORDER)))
+                per_cam[CAMERA_ORDER.index(cells[1])] = _cell(text)
+                entry[metric] = tuple(per_cam)
+    return out
+
 
 #: The smooth measured lamps estimated with the synthetic smooth lamps' prior (a reference: they were not drawn
 #: from it).
@@ -528,6 +541,7 @@ def print_table(rows, cam_names, seeds):
           "| oracle fit | ours | target |")
     print("|---|---|---|---|---:|---:|---|---|---|---|---|---|---|")
     metrics = {"white": "white ΔE00", "angle": "angle °", "smoothed": "smoothed angle °", "d65": "ΔE00 D65"}
+    recorded = ours_from_results()
     order = ["synthetic smooth", "smooth measured", SMOOTH_PRIOR, "measured LOO", "synthetic LED", "synthetic",
              "Munsell", "TM-30 R4880", "ColorChecker", "CIE TCS + CQS VS", "reflectances (all sets)"]
     for pop in order:
@@ -543,10 +557,11 @@ def print_table(rows, cam_names, seeds):
                     for est in ("linear", "Bayes", "local linear", "local linear N/4", "oracle fit"):
                         cells.append(_fmt(*_stats(per_seed, est, metric)) if est in per_seed[0][0] else "—")
                     base = "smooth measured" if pop == SMOOTH_PRIOR else pop
-                    ours = OURS.get((base, noise), {}).get(metric) if noise in (0.0, 0.02) else None
+                    ours = recorded.get((base, noise), {}).get(metric) if noise in (0.0, 0.02) else None
+                    ours = ours[CAMERA_ORDER.index(cam)] if ours is not None and cam in CAMERA_ORDER else None
                     if ours is not None:
-                        med = "—" if ours[ci][0] is None else f"{ours[ci][0]:.2f}"
-                        ours = f"{med} / {ours[ci][1]:.2f}"
+                        med = "—" if ours[0] is None else f"{ours[0]:.2f}"
+                        ours = f"{med} / {ours[1]:.2f}"
                     else:
                         ours = "—"
                     tgt = [f"{'median' if q == 50 else '90th'} ≤ {lim * (2 if noise else 1):g}"

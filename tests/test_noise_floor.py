@@ -89,3 +89,23 @@ def test_local_linear_reproduces_a_linear_function():
     q = smooth_lamps(5, 52) @ A.T
     est = nf.local_linear(q, a, x @ B + 3.0, 0.0, 100)
     assert np.allclose(est, nf._centred_log(q) @ B + 3.0, atol=1e-8)
+
+
+def test_our_numbers_are_read_from_the_recorded_full_run(tmp_path):
+    """noise_floor's "ours" column comes from benchmarks/RESULTS_generalisation.md (its full-run tables), not from
+    a copy in the script: every population the script compares, on the three cameras, at 0 and 2 %, each a
+    (median, 90th) with the median below the 90th; and a file without those tables gives nothing."""
+    ours = nf.ours_from_results()
+    for pop in ("synthetic smooth", "smooth measured", "measured LOO", "synthetic LED", "synthetic", "Munsell",
+                "TM-30 R4880", "ColorChecker", "CIE TCS + CQS VS", "reflectances (all sets)"):
+        for noise in (0.0, 0.02):
+            metrics = ours[(pop, noise)]
+            assert set(metrics) == ({"d65"} if pop in ("synthetic", "Munsell", "TM-30 R4880", "ColorChecker",
+                                                       "CIE TCS + CQS VS", "reflectances (all sets)")
+                                    else {"angle", "smoothed", "white"}), (pop, metrics)
+            for per_cam in metrics.values():
+                assert len(per_cam) == 3 and all(c is not None for c in per_cam), (pop, noise, per_cam)
+                assert all(c[0] is None or c[0] <= c[1] for c in per_cam), (pop, noise, per_cam)
+    (tmp_path / "empty.md").write_text("# nothing here\n")
+    assert nf.ours_from_results(tmp_path / "empty.md") == {}
+    assert nf.ours_from_results(tmp_path / "missing.md") == {}
