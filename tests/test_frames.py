@@ -205,3 +205,68 @@ def test_estimate_from_frames_never_fits_saturated_pixels(tmp_path, rng):
     result = estimate(captures, scenes, camera, valid=valid, refine_iterations=0, progress=False)
     assert not np.any(result.regions[0].fitted & clipped)
     assert abs(result.params.gamma / truth.gamma - 1) < 0.02
+
+
+def _painted_disc_frames(tmp_path, displacement, band=2, H=72, W=96, seed=5):
+    """Float-TIFF frames of a painted disc on black (Voronoi cells of random colours, Lambertian shading, box-
+    filtered at 3× so edges are antialiased), band ``band`` displaced by ``displacement`` (rows, columns; cubic
+    spline) as a filter wheel's filter would; the manifest and the undisplaced band values."""
+    import tifffile
+    from scipy.ndimage import shift as nd_shift
+
+    rng = np.random.default_rng(seed)
+    s = 3
+    yy, xx = np.mgrid[0:H * s, 0:W * s] / s
+    r2 = ((xx - W / 2) ** 2 + (yy - H / 2) ** 2) / (0.42 * H) ** 2
+    pts = rng.random((14, 2)) * (H, W)
+    cell = np.argmin((yy[..., None] - pts[:, 0]) ** 2 + (xx[..., None] - pts[:, 1]) ** 2, axis=-1)
+    colours = 0.1 + 0.8 * rng.random((14, len(BANDS)))
+    shade = np.sqrt(np.clip(1 - r2, 0, 1))
+    fine = np.where((r2 < 1)[..., None], colours[cell] * shade[..., None], 0.0)
+    truth = fine.reshape(H, s, W, s, len(BANDS)).mean(axis=(1, 3)) * 1000.0
+    frames = {}
+    for k, b in enumerate(BANDS):
+        v = truth[..., k] if k != band else nd_shift(truth[..., k], displacement, order=3, mode="constant")
+        tifffile.imwrite(tmp_path / f"{b}.tif", np.maximum(v, 0).astype(np.float32))
+        frames[b] = {"file": f"{b}.tif", "exposure_s": 1.0}
+    (tmp_path / "m.json").write_text(json.dumps({"frames": frames, "black_level": 0}))
+    return tmp_path / "m.json", truth
+
+
+def test_a_displaced_band_is_measured_warned_and_registered(tmp_path):
+    """A filter wheel's filter displaces its band's image by a fraction of a pixel, which paints colour fringes
+    along a texture's boundaries. A band displaced by (0.6, −0.35) px: assemble measures it (to 0.15 px: phase
+    correlation of log edges upsampled to 1/20 px: (0.55, −0.45) on this frame), warns in one line, and with
+    ``register=True`` moves it back, so that its RMS error against the undisplaced band values over the disc's
+    interior falls below half (measured 25.9 → 10.2; moving it back by the exact displacement leaves 7.3, the
+    cubic spline's error on antialiased edges); the other bands, and frames without a displacement, are not
+    moved (≤ 0.1 px)."""
+    import warnings
+
+    path, truth = _painted_disc_frames(tmp_path, (0.6, -0.35))
+    with pytest.warns(UserWarning, match=r"band F515 is displaced from .* by \(\+0\.[4-8]\d?, -0\.[2-5]\d?\) "
+                                         r"pixels.*--register"):
+        cap = assemble(path, BANDS)
+    np.testing.assert_allclose(-cap.shifts[2], (0.6, -0.35), atol=0.15)
+    assert np.abs(np.delete(cap.shifts, 2, axis=0)).max() <= 0.1, cap.shifts
+    reg = assemble(path, BANDS, register=True)
+    inner = reg.valid & (truth[..., 3] > 0.3 * truth[..., 3].max())
+    err = lambda c: np.sqrt(np.mean((c.bands[..., 2] - truth[..., 2])[inner] ** 2))   # noqa: E731
+    assert err(reg) < err(cap) / 2, (err(reg), err(cap))
+    (tmp_path / "still").mkdir()
+    still, _ = _painted_disc_frames(tmp_path / "still", (0, 0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")               # no displacement, no warning
+        plain = assemble(still, BANDS)
+    assert np.abs(plain.shifts).max() <= 0.1, plain.shifts
+
+
+def test_assemble_register_command_says_what_it_moved(tmp_path):
+    path, _ = _painted_disc_frames(tmp_path, (0.6, -0.35))
+    out = tmp_path / "registered.exr"
+    r = run_cli("assemble", path, "--out", out, "--register")
+    assert r.returncode == 0, r.stderr
+    assert "bands moved onto the reference" in r.stdout and "F515 (+0." in r.stdout, r.stdout
+    assert "displaced" not in r.stderr, r.stderr
+    ch = read_exr(out)
+    assert set(ch) == set(BANDS) | {VALID_CHANNEL}

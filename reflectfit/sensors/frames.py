@@ -34,8 +34,8 @@ reads such an EXR — or a manifest directly — for every command that takes a 
 
 Band-to-band registration: each filter of a wheel can displace the image by a fraction of a pixel (its
 thickness and tilt, the optics' lateral colour). :func:`band_shifts` measures each band's displacement from the
-reference band by phase correlation (``skimage.registration.phase_cross_correlation``, upsampled to 1/20 pixel;
-Guizar-Sicairos et al. 2008); :func:`assemble` warns when one exceeds :data:`REGISTRATION_WARN_PX` and, with
+reference band by phase correlation of their log edges (``skimage.registration.phase_cross_correlation``,
+upsampled to 1/20 pixel; Guizar-Sicairos et al. 2008); :func:`assemble` warns when one exceeds :data:`REGISTRATION_WARN_PX` and, with
 ``register=True``, moves each band onto the reference (cubic spline) and marks the pixels the move leaves without
 data invalid. A textured object needs it most: a displaced band paints a colour fringe along every boundary.
 
@@ -59,7 +59,7 @@ from .._files import require_readable
 from ..errors import InputError
 
 __all__ = ["Manifest", "FrameSpec", "AssembledCapture", "read_manifest", "read_frame", "assemble", "band_shifts",
-           "REGISTRATION_WARN_PX",
+           "REGISTRATION_WARN_PX", "REGISTRATION_MIN_GAIN", "REGISTRATION_MIN_PX",
            "read_capture", "write_capture", "is_manifest", "manifest_camera_of", "VALID_CHANNEL", "MIN_FLAT"]
 
 #: Name of the EXR channel that marks usable pixels (1) and saturated or flat-masked ones (0).
@@ -291,26 +291,51 @@ def manifest_camera_of(paths):
 
 #: A band displaced from the reference band by more than this (pixels, along rows or columns) is reported.
 REGISTRATION_WARN_PX = 0.2
-#: A measured displacement counts only if moving the band by it removes at least this share of the band's
-#: variance that the reference does not explain (1 − r² over the frame's interior).
+#: A measured displacement counts only if moving the band's log edges by it removes at least this share of
+#: their non-correlation with the reference's (1 − r); a real displacement of 0.6 px removes 33–65 % on simulated
+#: captures, none removes ≤ 1 %.
 REGISTRATION_MIN_GAIN = 0.2
+#: Frames smaller than this along either side are not measured (too little structure for phase correlation).
+REGISTRATION_MIN_PX = 32
+
+
+def _log_edges(a):
+    """Gradient magnitude (Sobel) of the log band values, floored at 10⁻³ of the band's maximum: colour edges
+    are ratios, the same in every band whatever its contrast, and the silhouette is one large step."""
+    from scipy.ndimage import sobel
+
+    la = np.log(np.maximum(a, 1e-3 * max(float(np.max(a)), 1e-300)))
+    return np.hypot(sobel(la, 0), sobel(la, 1))
+
+
+def _correlation(a, c):
+    a, c = a.ravel() - a.mean(), c.ravel() - c.mean()
+    den = math.sqrt(float(a @ a) * float(c @ c))
+    return float(a @ c) / den if den > 0 else 0.0
 
 
 def band_shifts(bands, *, reference=None):
     """Each band's displacement from a reference band, by phase correlation (Guizar-Sicairos et al. 2008).
 
+    The correlation is taken between the bands' log edges (:func:`_log_edges`, Hann-windowed), upsampled to
+    1/20 pixel. A displacement counts only if moving the band's edges by it correlates them with the
+    reference's better, by removing at least :data:`REGISTRATION_MIN_GAIN` of what did not correlate; on a frame
+    without edges the correlation's peak is noise. Frames under :data:`REGISTRATION_MIN_PX` pixels along a side
+    are not measured. On simulated captures (spheres, boxes, a tile; 160×120 to 256×192) a band moved by
+    (0.6, −0.35) px is found to within 0.1–0.2 px, an unmoved one at ≤ 0.05 px.
+
     Parameters
     ----------
     bands : array of shape (H, W, K)
-        Band values (any units).
+        Band values (any units, ≥ 0).
     reference : int, optional
         Index of the reference band; default the band with the largest total signal.
 
     Returns
     -------
     shifts : array of shape (K, 2)
-        (rows, columns) in pixels, to 1/20 pixel: the shift that moves band k onto the reference
-        (``scipy.ndimage.shift`` convention); 0 for the reference.
+        (rows, columns) in pixels: the shift that moves band k onto the reference (``scipy.ndimage.shift``
+        convention); 0 for the reference and for a band whose displacement did not count.
     reference : int
     """
     from scipy.ndimage import shift as nd_shift
@@ -320,24 +345,19 @@ def band_shifts(bands, *, reference=None):
     b = np.asarray(bands, float)
     H, W, K = b.shape
     ref = int(np.argmax(b.reshape(-1, K).sum(0))) if reference is None else int(reference)
-    win = window("hann", (H, W))
-    inner = (slice(H // 8, H - H // 8), slice(W // 8, W - W // 8))
-
-    def unexplained(a, c):                            # 1 − r² of c against a over the frame's interior
-        a, c = a[inner].ravel(), c[inner].ravel()
-        r = np.corrcoef(a, c)[0, 1] if a.std() > 0 and c.std() > 0 else 1.0
-        return 1.0 - r * r
-
     out = np.zeros((K, 2))
+    if min(H, W) < REGISTRATION_MIN_PX or not np.any(b[..., ref] > 0):
+        return out, ref
+    win = window("hann", (H, W))
+    e_ref = _log_edges(b[..., ref])
     for k in range(K):
-        if k == ref or not np.any(b[..., k] != 0):
+        if k == ref or not np.any(b[..., k] > 0):
             continue
-        s, _, _ = phase_cross_correlation(b[..., ref] * win, b[..., k] * win, upsample_factor=20,
-                                          normalization="phase")
-        # kept only if moving the band by it explains the reference better (by ≥ MIN_GAIN of what was left):
-        # on a frame without structure the correlation's peak is noise
-        if unexplained(b[..., ref], nd_shift(b[..., k], s, order=3, mode="nearest")) \
-                <= (1.0 - REGISTRATION_MIN_GAIN) * unexplained(b[..., ref], b[..., k]):
+        e = _log_edges(b[..., k])
+        s, _, _ = phase_cross_correlation(e_ref * win, e * win, upsample_factor=20, normalization="phase")
+        before = 1.0 - _correlation(e_ref, e)
+        after = 1.0 - _correlation(e_ref, nd_shift(e, s, order=1, mode="nearest"))
+        if after <= (1.0 - REGISTRATION_MIN_GAIN) * before:
             out[k] = s
     return out, ref
 
