@@ -1371,13 +1371,21 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         """Whether y could be an interface reflection's band values (:data:`INTERFACE_NEGATIVE_SHARE`)."""
         return float(np.sum(y_)) > 0 and float(np.min(y_)) >= -INTERFACE_NEGATIVE_SHARE * float(np.max(y_))
 
+    def regrown(B_, y_):
+        """The region fit with its regions grown on the values less this fit's interface (step 2c): (its result as
+        :func:`_region_fit` returns it, the interface (N, K), its highlight pixels, and whether it found a
+        highlight — ≥ 5 pixels of an interface colour)."""
+        iface = B_[:, None] * np.maximum(y_, 0.0)[None, :]
+        alt_ = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0, interface=iface)
+        hl_ = highlight_pixels(alt_[5], alt_[3], alt_[2])
+        return alt_, iface, hl_, int(hl_.sum()) >= 5 and interface_colour(alt_[3])
+
     def lobe_confirmed(B_, y_):
-        """Whether the regions grown on the values less this fit's interface (step 2c) show a highlight. Asked
-        when the raw-grown regions explain the image (χ² gate) and find none: a real lobe then returns once its
-        pixels are no longer regions of their own; a lobe fitted to what the bodies miss does not."""
-        alt_ = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0,
-                           interface=B_[:, None] * np.maximum(y_, 0.0)[None, :])
-        found = int(highlight_pixels(alt_[5], alt_[3], alt_[2]).sum()) >= 5 and interface_colour(alt_[3])
+        """Whether the regions grown without this fit's lobe show a highlight. Asked when the raw-grown regions
+        explain the image (χ² gate) and find none: a real lobe then returns once its pixels are no longer regions
+        of their own; a lobe fitted to what the bodies miss does not. An alternative that fails the χ² gate says
+        nothing, and the lobe stands."""
+        alt_, _, _, found = regrown(B_, y_)
         return found or not alt_[8] <= REGION_MAX_CHI2
 
     def negative_band(y_):
@@ -1432,11 +1440,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
                 # the regions grown again on the values less the block fit's interface: a sphere's steep lobe cuts
                 # pixels out of the raw-grown regions by their noise, which biases y; kept when it passes the χ²
                 # gate and determines γ better (a false block lobe, as on a flat disk, makes it worse)
-                iface = B[:, None] * np.maximum(y, 0.0)[None, :]
-                alt = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0, interface=iface)
-                hl_a = highlight_pixels(alt[5], alt[3], alt[2])
-                if alt[8] <= REGION_MAX_CHI2 and alt[9] < se_regions and int(hl_a.sum()) >= 5 \
-                        and interface_colour(alt[3]):
+                alt, iface, hl_a, found = regrown(B, y)
+                if alt[8] <= REGION_MAX_CHI2 and alt[9] < se_regions and found:
                     region, region_interface, hl_r = alt, iface, hl_a
                     gamma_regions, nr, xr, yr, rr_, Br, seg_r, w_r, chi2_regions, se_regions = region
                     n_hl_regions = int(hl_r.sum())
