@@ -293,7 +293,7 @@ def manifest_camera_of(paths):
 REGISTRATION_WARN_PX = 0.2
 #: A measured displacement counts only if moving the band's log edges by it removes at least this share of
 #: their non-correlation with the reference's (1 − r); a real displacement of 0.6 px removes 33–65 % on simulated
-#: captures, none removes ≤ 1 %.
+#: captures, none removes ≤ 1 % (chosen on those eight captures, docs/scenes.md: not a held-out number).
 REGISTRATION_MIN_GAIN = 0.2
 #: Frames smaller than this along either side are not measured (too little structure for phase correlation).
 REGISTRATION_MIN_PX = 32
