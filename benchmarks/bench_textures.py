@@ -89,6 +89,11 @@ CASES = [
     ("two-smooth-2", "two", ["VS1", "TCS10"], 0.05, "dev"),
     ("two-smooth", "two", ["purple", "VS13"], 0.06, "dev"),
     ("disc-smooth", "disc", ["VS5", "TCS11"], 0.04, "dev"),
+    # a continuous random field blending two colours (stone, wood, a mottled glaze), added (2026-12-17, eighth
+    # session) as fresh cases and run once each: a blend almost everywhere, mostly plateaus with soft transitions
+    # ("mottle", softness 0.5 of the field) and soft throughout ("mottle-soft", 2.0)
+    ("mottle", "mottle", ["VS3", "TCS08"], 0.5, "fresh"),
+    ("mottle-soft", "mottle", ["VS14", "TCS06"], 2.0, "fresh"),
 ]
 
 

@@ -22,15 +22,28 @@ __all__ = ["painted_texture", "colourchecker_spectra", "textured_params", "texel
 #: (u, v) of the highlight's centre on scenes/painted_sphere.xml (the sphere point whose normal bisects the
 #: directions to the light and to the camera): patterns put boundaries through it.
 HIGHLIGHT_UV = (0.7905, 0.4343)
-PATTERNS = ("two", "four", "stripes", "disc", "checker", "lines", "gradient", "three")
+PATTERNS = ("two", "four", "stripes", "disc", "checker", "lines", "gradient", "three", "mottle")
 #: Patterns whose colour is a blend everywhere (no texel lies wholly inside one region): compare every texel.
-BLENDED_PATTERNS = ("gradient",)
+BLENDED_PATTERNS = ("gradient", "mottle")
 #: "checker": squares of (360/CHECKER_SQUARES[0])° of azimuth × (180/CHECKER_SQUARES[1])° of polar angle
 #: (equal arcs on the equator), colour (column + row) mod 3, so that each junction has three colours.
 CHECKER_SQUARES = (12, 6)
 #: "lines": lines of constant v (latitude), LINE_WIDTH_V wide (≈ 3 texels of the 256×192 capture's classical
 #: texture, 1/275 in v) every LINE_PERIOD_V, one centred on the highlight.
 LINE_WIDTH_V, LINE_PERIOD_V = 0.011, 0.055
+#: "mottle": a smooth random field (MOTTLE_WAVES cosines, periodic in u, seed MOTTLE_SEED) blends two colours
+#: everywhere, as in stone, wood or a mottled glaze; its features are 1/4 to 1/12 of the sphere's circumference.
+MOTTLE_WAVES, MOTTLE_SEED = 12, 2026
+
+
+def _mottle_field(u, v):
+    """The "mottle" pattern's field at (u, v): zero mean, unit variance, wrapped in u."""
+    rng = np.random.default_rng(MOTTLE_SEED)
+    m = rng.integers(-12, 13, MOTTLE_WAVES)              # cycles per unit u (the sphere's azimuth)
+    n = rng.uniform(-6.0, 6.0, MOTTLE_WAVES)             # cycles per unit v (pole to pole: half a circumference)
+    phase = rng.uniform(0.0, 2 * np.pi, MOTTLE_WAVES)
+    f = sum(np.cos(2 * np.pi * (m[k] * u + n[k] * v) + phase[k]) for k in range(MOTTLE_WAVES))
+    return f * np.sqrt(2.0 / MOTTLE_WAVES)
 
 
 def colourchecker_spectra(names, wavelengths_nm):
@@ -80,6 +93,10 @@ def _region_weights(pattern, u, v, softness):
         # a linear blend in v from pole to pole (softness does not apply)
         a = np.clip(v, 0.0, 1.0)
         return np.stack([1 - a, a], axis=-1)
+    if pattern == "mottle":
+        # softness: the field's width of the blend (0 → 0.5); a blend everywhere, sharp nowhere
+        a = 0.5 + 0.5 * np.tanh(_mottle_field(u, v) / (softness if softness > 0 else 0.5))
+        return np.stack([1 - a, a], axis=-1)
     if pattern in ("checker", "three"):
         if softness > 0:
             raise ValueError(f"pattern {pattern!r} is sharp only (softness 0)")
@@ -99,13 +116,14 @@ def painted_texture(pattern, colours, *, size=(512, 256), softness=0.0, waveleng
 
     Parameters
     ----------
-    pattern : {"two", "four", "stripes", "disc", "checker", "lines", "gradient", "three"}
+    pattern : {"two", "four", "stripes", "disc", "checker", "lines", "gradient", "three", "mottle"}
         Region layout in UV; boundaries pass through :data:`HIGHLIGHT_UV` ("checker": a 12 × 6 checkerboard of
         three colours; "lines": thin lines of constant v on a background; "gradient": a linear blend in v over
-        the whole object; "three": three 120° sectors meeting at the highlight).
+        the whole object; "three": three 120° sectors meeting at the highlight; "mottle": a smooth random field
+        blending two colours everywhere).
     colours : sequence of str
-        ColorChecker patch names (or TCS/VS sample names), one per region (2 for "two"/"disc"/"lines"/"gradient",
-        3 for "checker"/"three", 4 for "four"/"stripes"; "lines": background, then lines).
+        ColorChecker patch names (or TCS/VS sample names), one per region (2 for "two"/"disc"/"lines"/"gradient"/
+        "mottle", 3 for "checker"/"three", 4 for "four"/"stripes"; "lines": background, then lines).
     size : (int, int)
         Texture width and height (texels).
     softness : float

@@ -451,3 +451,25 @@ def test_box_atlas_faces_match_the_mesh_as_mitsuba_loads_it(tmp_path):
     for coord, axis in ((s[row, col], (1.0, 0.0, 0.0)), (t[row, col], (0.0, 1.0, 0.0))):
         along = p @ rot.apply(axis)
         assert np.corrcoef(coord, along)[0, 1] > 0.99
+
+
+def test_mottle_pattern_is_a_blend_everywhere_wrapped_in_u():
+    """The bench's "mottle" pattern (a smooth random field blending two colours): weights in 0..1 that sum to 1,
+    continuous across the u seam, blended (not plateaus alone) on a good part of the surface, and the truth
+    function gives the painted texture's texel values."""
+    from reflectfit import painted
+
+    v = np.linspace(0.05, 0.95, 50)
+    w0 = painted._region_weights("mottle", np.zeros_like(v), v, 0.5)
+    w1 = painted._region_weights("mottle", np.ones_like(v), v, 0.5)
+    assert np.allclose(w0, w1, atol=1e-12)                  # periodic in u: no seam on a sphere
+    tex, w = painted.painted_texture("mottle", ["VS3", "TCS08"], size=(64, 32), softness=0.5)
+    assert np.all((w >= 0) & (w <= 1)) and np.allclose(w.sum(-1), 1.0)
+    a = w[..., 1]
+    assert 0.2 < np.mean((a > 0.1) & (a < 0.9)) < 0.8 and a.min() < 0.05 and a.max() > 0.95
+    soft = painted._region_weights("mottle", *np.meshgrid(np.linspace(0, 1, 64), np.linspace(0, 1, 32)), 2.0)[..., 1]
+    assert np.mean((soft > 0.1) & (soft < 0.9)) > np.mean((a > 0.1) & (a < 0.9))   # softer: more of it blended
+    fn = painted.truth_function("mottle", ["VS3", "TCS08"], softness=0.5)
+    ys, xs = np.nonzero(np.ones((32, 64), bool))
+    got = fn((xs + 0.5) / 64, (ys + 0.5) / 32, tex.wavelengths_nm)
+    assert np.allclose(got, tex.values.reshape(-1, tex.wavelengths_nm.size), atol=1e-5)
