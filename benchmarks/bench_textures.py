@@ -92,8 +92,14 @@ CASES = [
     # a continuous random field blending two colours (stone, wood, a mottled glaze), added (2026-12-17, eighth
     # session) as fresh cases and run once each: a blend almost everywhere, mostly plateaus with soft transitions
     # ("mottle", softness 0.5 of the field) and soft throughout ("mottle-soft", 2.0)
-    ("mottle", "mottle", ["VS3", "TCS08"], 0.5, "fresh"),
-    ("mottle-soft", "mottle", ["VS14", "TCS06"], 2.0, "fresh"),
+    ("mottle", "mottle", ["VS3", "TCS08"], 0.5, "dev"),
+    ("mottle-soft", "mottle", ["VS14", "TCS06"], 2.0, "dev"),
+    # a correction of y for them (step 6d, a Gaussian process of the body round the highlight; branch gpy, not
+    # merged) was tried on those two, so they are dev cases; three more, with other fields and colours, were added
+    # as fresh cases to judge it and run once each with it off (main's code) and on
+    ("mottle-b", "mottle-b", ["VS7", "TCS03"], 1.0, "fresh"),
+    ("mottle-c", "mottle-c", ["VS10", "TCS14"], 3.0, "fresh"),
+    ("mottle-c-sharp", "mottle-c", ["VS11", "TCS01"], 0.5, "fresh"),
 ]
 
 

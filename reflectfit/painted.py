@@ -22,23 +22,26 @@ __all__ = ["painted_texture", "colourchecker_spectra", "textured_params", "texel
 #: (u, v) of the highlight's centre on scenes/painted_sphere.xml (the sphere point whose normal bisects the
 #: directions to the light and to the camera): patterns put boundaries through it.
 HIGHLIGHT_UV = (0.7905, 0.4343)
-PATTERNS = ("two", "four", "stripes", "disc", "checker", "lines", "gradient", "three", "mottle")
+PATTERNS = ("two", "four", "stripes", "disc", "checker", "lines", "gradient", "three", "mottle", "mottle-b",
+            "mottle-c")
 #: Patterns whose colour is a blend everywhere (no texel lies wholly inside one region): compare every texel.
-BLENDED_PATTERNS = ("gradient", "mottle")
+BLENDED_PATTERNS = ("gradient", "mottle", "mottle-b", "mottle-c")
 #: "checker": squares of (360/CHECKER_SQUARES[0])° of azimuth × (180/CHECKER_SQUARES[1])° of polar angle
 #: (equal arcs on the equator), colour (column + row) mod 3, so that each junction has three colours.
 CHECKER_SQUARES = (12, 6)
 #: "lines": lines of constant v (latitude), LINE_WIDTH_V wide (≈ 3 texels of the 256×192 capture's classical
 #: texture, 1/275 in v) every LINE_PERIOD_V, one centred on the highlight.
 LINE_WIDTH_V, LINE_PERIOD_V = 0.011, 0.055
-#: "mottle": a smooth random field (MOTTLE_WAVES cosines, periodic in u, seed MOTTLE_SEED) blends two colours
-#: everywhere, as in stone, wood or a mottled glaze; its features are 1/4 to 1/12 of the sphere's circumference.
-MOTTLE_WAVES, MOTTLE_SEED = 12, 2026
+#: "mottle": a smooth random field (MOTTLE_WAVES cosines, periodic in u) blends two colours everywhere, as in
+#: stone, wood or a mottled glaze; its features are 1/4 to 1/12 of the sphere's circumference. "mottle-b" and
+#: "mottle-c" are the same kind of field with other seeds (MOTTLE_SEEDS).
+MOTTLE_WAVES = 12
+MOTTLE_SEEDS = {"mottle": 2026, "mottle-b": 4711, "mottle-c": 9157}
 
 
-def _mottle_field(u, v):
-    """The "mottle" pattern's field at (u, v): zero mean, unit variance, wrapped in u."""
-    rng = np.random.default_rng(MOTTLE_SEED)
+def _mottle_field(u, v, seed):
+    """A "mottle" pattern's field at (u, v): zero mean, unit variance, wrapped in u."""
+    rng = np.random.default_rng(seed)
     m = rng.integers(-12, 13, MOTTLE_WAVES)              # cycles per unit u (the sphere's azimuth)
     n = rng.uniform(-6.0, 6.0, MOTTLE_WAVES)             # cycles per unit v (pole to pole: half a circumference)
     phase = rng.uniform(0.0, 2 * np.pi, MOTTLE_WAVES)
@@ -93,9 +96,9 @@ def _region_weights(pattern, u, v, softness):
         # a linear blend in v from pole to pole (softness does not apply)
         a = np.clip(v, 0.0, 1.0)
         return np.stack([1 - a, a], axis=-1)
-    if pattern == "mottle":
+    if pattern in MOTTLE_SEEDS:
         # softness: the field's width of the blend (0 → 0.5); a blend everywhere, sharp nowhere
-        a = 0.5 + 0.5 * np.tanh(_mottle_field(u, v) / (softness if softness > 0 else 0.5))
+        a = 0.5 + 0.5 * np.tanh(_mottle_field(u, v, MOTTLE_SEEDS[pattern]) / (softness if softness > 0 else 0.5))
         return np.stack([1 - a, a], axis=-1)
     if pattern in ("checker", "three"):
         if softness > 0:
