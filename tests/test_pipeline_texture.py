@@ -473,3 +473,32 @@ def test_mottle_pattern_is_a_blend_everywhere_wrapped_in_u():
     ys, xs = np.nonzero(np.ones((32, 64), bool))
     got = fn((xs + 0.5) / 64, (ys + 0.5) / 32, tex.wavelengths_nm)
     assert np.allclose(got, tex.values.reshape(-1, tex.wavelengths_nm.size), atol=1e-5)
+
+
+def test_two_captures_of_a_blend_take_y_from_the_texels_not_the_blend_model(tmp_path):
+    """Two captures of a smooth four-colour blend through the highlight, the light moved between them: the texels
+    under one capture's highlight are seen without it in the other, so the harmonic blend of step 6c (a spatial
+    model of the body for one capture) is not made and y comes from the alternation with the texels (6b).
+    Measured 2026-12-17 (96×72, 128 spp): E 0.40°, γ −0.73 %; with 6c made on the same two captures (the code
+    before this rule) E 5.60°. Bound: E within 2.5° (this file's bound for one capture of a sharp pattern), and 6c
+    not run."""
+    from reflectfit import painted
+    from reflectfit.forward import simulate
+    from reflectfit.pipeline import texture as T
+    from reflectfit.sensors import default_camera
+
+    tex, _ = painted.painted_texture("four", ["orange", "purplish blue", "foliage", "yellow"], size=(512, 256),
+                                     softness=0.05)
+    truth = painted.textured_params(tmp_path / "truth_reflectance.exr", tex)
+    base = _scene(tmp_path).read_text()
+    caps, scenes, sats = [], [], []
+    for i, light in enumerate(('x="3" y="2.5" z="5"', 'x="-2" y="1" z="5"')):
+        scenes.append(tmp_path / f"light{i}.xml")
+        scenes[-1].write_text(base.replace('x="3" y="2.5" z="5"', light))
+        cap, _, info = simulate(scenes[-1], default_camera(), truth, spp=128, seed=3 + i, full_well=8000,
+                                read_noise=3)
+        caps.append(cap)
+        sats.append(info["saturation"])
+    est = T.estimate_texture(caps, scenes, default_camera(), saturation=min(sats), sharp_edges=False)
+    assert est.diagnostics["blend_interface"] is None
+    assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)

@@ -90,7 +90,10 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    mixture of a few colours whose weights are harmonic in the image (:mod:`.texture_blend`), and that y is kept
    when several colours fit better than one (BIC) and the fit explains the window to within
    :data:`.texture_blend.BLEND_MAX_CHI2` noise variances per value (a sharp boundary through the highlight is
-   not harmonic and keeps the alternation's y).
+   not harmonic and keeps the alternation's y). With one capture only: with several (the light or the view
+   moved), the texels under one capture's highlight are seen without it in another, so the alternation's
+   prediction of their body is a measurement, and the blend's spatial model would only bias it (two captures of
+   the smooth bench cases: E 0.14–0.78° without 6c, 0.35–7.5° with it).
 7. **spectra** — E(λ) from y (:func:`reflectfit.spectral.illuminant.estimate_illuminant`, scaled as the uniform pipeline does). S(λ)
    per texel: the texel colours are quantised (k-means, :data:`SPECTRAL_CENTRES` centres in log x), the
    locally weighted Wiener estimate :func:`reflectfit.spectral.reflectance.estimate_reflectance` is made at each centre, and each
@@ -1554,9 +1557,11 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     rigid_y = highlight_fit == "regions"
     for it in range(Y_ITERATIONS + 1):
         last = it == Y_ITERATIONS or not gamma_ok or rigid_y
-        if last and gamma_ok and BLEND_INTERFACE and not rigid_y:
+        if last and gamma_ok and BLEND_INTERFACE and not rigid_y and len(rows) == 1:
             # step 6c: y with the body under the highlight a harmonic blend of the colours round it, when the
-            # evidence says it is a blend that model explains (.texture_blend)
+            # evidence says it is a blend that model explains (.texture_blend). One capture only: with several,
+            # the texels under one capture's highlight are seen without it in another, and the alternation's y
+            # (step 6b) already has their body; the blend's spatial model would replace that measurement
             capture_of = np.repeat(np.arange(len(rows)), np.diff(offsets))
             var_m = noise[0] * np.maximum(fit.M, 0) + noise[1]
             blend = fit_blend_interface(A[good], B[good], fit.M[good], np.maximum(var_m[good], 1e-300),
