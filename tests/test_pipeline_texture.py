@@ -502,3 +502,32 @@ def test_two_captures_of_a_blend_take_y_from_the_texels_not_the_blend_model(tmp_
     est = T.estimate_texture(caps, scenes, default_camera(), saturation=min(sats), sharp_edges=False)
     assert est.diagnostics["blend_interface"] is None
     assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)
+
+
+def test_two_captures_highlight_on_a_grey_in_one_is_fitted_by_the_blocks(tmp_path):
+    """Two captures of four-smooth-2's blend (green, red, blue flower and a grey, softness 0.03), the light moved:
+    one highlight lies near the grey, the other on colours. Pooled over both captures the body under the highlights
+    looked neutral (4.8° from y), so the level fit took over and put γ 5.7 % off; per capture the largest angle is
+    8.8° (> NEUTRAL_BODY_DEG), the block fit keeps it. Measured 2026-12-17 (96×72, 128 spp): blocks, γ +0.93 %,
+    E 0.90° (before: level, γ +5.72 %, E 1.05°). Bounds: γ 2 % and E 2.5° as for one capture."""
+    from reflectfit import painted
+    from reflectfit.forward import simulate
+    from reflectfit.pipeline import texture as T
+    from reflectfit.sensors import default_camera
+
+    tex, _ = painted.painted_texture("four", ["green", "red", "blue flower", "neutral 6.5 (.44 D)"], size=(512, 256),
+                                     softness=0.03)
+    truth = painted.textured_params(tmp_path / "truth_reflectance.exr", tex)
+    base = _scene(tmp_path).read_text()
+    caps, scenes, sats = [], [], []
+    for i, light in enumerate(('x="3" y="2.5" z="5"', 'x="-2" y="1" z="5"')):
+        scenes.append(tmp_path / f"light{i}.xml")
+        scenes[-1].write_text(base.replace('x="3" y="2.5" z="5"', light))
+        cap, _, info = simulate(scenes[-1], default_camera(), truth, spp=128, seed=3 + i, full_well=8000,
+                                read_noise=3)
+        caps.append(cap)
+        sats.append(info["saturation"])
+    est = T.estimate_texture(caps, scenes, default_camera(), saturation=min(sats), sharp_edges=False)
+    assert est.diagnostics["highlight_fit"] == "blocks", est.diagnostics["highlight_fit"]
+    assert abs(est.params.gamma / truth.gamma - 1) <= 0.02, est.params.gamma
+    assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)

@@ -27,7 +27,8 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    (:func:`_level_fit`), where a wide lobe shows as a level excess over its region's body; its γ, n, y are used
    when the block fit finds no highlight or the body under the highlight is neutral (band-space angle to y at
    most :data:`NEUTRAL_BODY_DEG` by both fits: the level fit's constant bodies are biased on a smooth blend and
-   alone would call it neutral).
+   alone would call it neutral; with several captures the largest angle over the captures' highlights, since
+   one highlight on a chromatic body is seen by the blocks).
    2c. **region fit** — the same fit with one constant body per *region*: connected pixels whose log body ratios
    log(m/A) agree with their neighbours' within noise (a χ² test over the bands at tail :data:`REGION_EDGE_P`,
    each band's noise scale calibrated on the neighbour differences themselves), pixels on a colour edge (whose two
@@ -1411,11 +1412,21 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     # the block fit and ≤ 5° by the level fit, which then took E 8.3° off). So the level fit is not even run when
     # the block fit found a highlight on a chromatic body.
     def _angle(xb_, y_, h_):
+        # per capture (the body under each capture's highlight), the largest: with the light moved the highlights
+        # lie on different bodies, and one on a chromatic body is seen by the blocks by its colour
         if not h_.any() or float(np.sum(y_)) <= 0:
             return math.nan
-        xb_ = np.sum(A[h_, None] * np.maximum(xb_[h_], 0), axis=0)
-        return float(np.degrees(np.arccos(np.clip(xb_ @ y_ / max(np.linalg.norm(xb_) * np.linalg.norm(y_),
-                                                                  1e-300), -1, 1))))
+        out = math.nan
+        for c in range(len(rows)):
+            hc = np.zeros_like(h_)
+            hc[offsets[c]:offsets[c + 1]] = h_[offsets[c]:offsets[c + 1]]
+            if not hc.any():
+                continue
+            xc = np.sum(A[hc, None] * np.maximum(xb_[hc], 0), axis=0)
+            a = float(np.degrees(np.arccos(np.clip(xc @ y_ / max(np.linalg.norm(xc) * np.linalg.norm(y_), 1e-300),
+                                                   -1, 1))))
+            out = a if math.isnan(out) else max(out, a)
+        return out
 
     angle_blocks = _angle(xs, y, hl) if gamma_ok else math.nan
     angle_level = body_angle = math.nan
