@@ -83,7 +83,8 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    alone would pull each band flat); a texel far from its plane (χ² with K degrees of freedom above
    :data:`OUTLIER_CHI2`, e.g. on a boundary) keeps its value.
    (6b) Steps 5–6 alternate :data:`Y_ITERATIONS` times with y = Σ B (m − A x̂) / Σ B², x̂ each pixel's view of the
-   denoised texels; in these passes the planes leave out texels whose signal is more than
+   denoised texels (with several captures, :data:`GAMMA_FROM_TEXELS`, γ too is fitted to the highlights with that
+   body in each pass, as the texels under one capture's highlight are seen without it in another); in these passes the planes leave out texels whose signal is more than
    :data:`DENOISE_INTERFACE_MAX` interface, so that the body under a highlight is predicted from the body around it
    rather than from values made with the current y.
    (6c) On a smooth blend under the highlight those predictions are still biased (a blend texel keeps its own
@@ -147,7 +148,7 @@ __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "d
            "BLOCK_PX", "AFFINE", "WEIGHTED",
            "HIGHLIGHT_FIT", "NEUTRAL_BODY_DEG", "LEVEL_ITERATIONS", "REGION_FIT", "REGION_EDGE_P", "REGION_MAX_CHI2",
            "REGION_MIN_PIXELS", "REGION_SE_RATIO", "INTERFACE_NEGATIVE_SHARE", "UV_SEAM_RATIO",
-           "Y_ITERATIONS", "BLEND_INTERFACE", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2",
+           "Y_ITERATIONS", "BLEND_INTERFACE", "GAMMA_FROM_TEXELS", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2",
            "DENOISE_HALF_WIDTH", "DENOISE_FLOOR", "DENOISE_INTERFACE_MAX", "SPECTRAL_CENTRES",
            "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
 
@@ -167,6 +168,8 @@ Y_ITERATIONS = 3
 #: Whether y is refitted with the body under the highlight a harmonic blend of the colours round it, where the
 #: evidence says it is one (step 6c, :mod:`.texture_blend`).
 BLEND_INTERFACE = True
+#: With several captures, γ is also fitted in the alternation of step 6b, with the body the texels predict.
+GAMMA_FROM_TEXELS = True
 #: SIRT iterations that undo the blur of the pixels' footprints on the texels (step 5). Off: measured on the
 #: benchmark's seven 256×192 cases, 8 iterations lower the render errors (new illuminant 1.6–3.9 % → 2.4–3.6 %) but
 #: raise the texels' ΔE00 95th percentile (0.2–1.3 → 1.1–2.1), and on 96×72 captures the median too (two colours:
@@ -521,6 +524,23 @@ class _SegmentFit:
         B = self.B(gamma, n)
         x, y, r, _ = _segment_solve(self.A, B, self.M, seg, w, self.D)
         return gamma, n, x, y, r, B
+
+
+def _gamma_from_texels(fit, use, w, resid, gamma, n):
+    """γ minimising Σ w (m − A x̂ − B(γ) y(γ))² over the pixels ``use``, x̂ the body predicted by the texels
+    (``resid`` = m − A x̂) and y(γ) its least-squares value; searched within a factor e^±0.3 of ``gamma``."""
+    from scipy.optimize import minimize_scalar
+
+    ww = w[use]
+
+    def cost(t):
+        Bt = fit.B(math.exp(t), n)[use]
+        yk = (ww * Bt) @ resid / max(float(np.sum(ww * Bt ** 2)), 1e-300)
+        return float(np.sum(ww[:, None] * (resid - Bt[:, None] * yk[None, :]) ** 2))
+
+    g = math.log(gamma)
+    res = minimize_scalar(cost, bounds=(g - 0.3, g + 0.3), method="bounded", options={"xatol": 1e-5})
+    return math.exp(float(res.x)) if res.fun <= cost(g) else gamma
 
 
 def _robust_weights(r, M, seg, noise):
@@ -1597,6 +1617,11 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
             xhat[offsets[c] + np.flatnonzero(u)] = fp.view(texel_x)
         use = good & np.all(np.isfinite(xhat), axis=1)
         resid = fit.M[use] - A[use, None] * xhat[use]
+        if len(rows) > 1 and GAMMA_FROM_TEXELS:
+            # several captures: the texels under one highlight are seen without it in another, so γ too is
+            # fitted to the highlights with that body (a 1-D search about the current γ)
+            gamma = _gamma_from_texels(fit, use, w, resid, gamma, n)
+            B = fit.B(gamma, n)
         y = np.maximum((w[use] * B[use]) @ resid / max(float(np.sum(w[use] * B[use] ** 2)), 1e-300), 0.0)
         y_log.append(y.copy())
     if not has.any():
