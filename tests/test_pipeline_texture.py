@@ -475,20 +475,15 @@ def test_mottle_pattern_is_a_blend_everywhere_wrapped_in_u():
     assert np.allclose(got, tex.values.reshape(-1, tex.wavelengths_nm.size), atol=1e-5)
 
 
-def test_two_captures_of_a_blend_take_y_from_the_texels_not_the_blend_model(tmp_path):
-    """Two captures of a smooth four-colour blend through the highlight, the light moved between them: the texels
-    under one capture's highlight are seen without it in the other, so the harmonic blend of step 6c (a spatial
-    model of the body for one capture) is not made and y comes from the alternation with the texels (6b).
-    Measured 2026-12-17 (96×72, 128 spp): E 0.37°, γ −0.03 % (0.40°, −0.73 % before γ was refitted to the
-    texels); with 6c made on the same two captures (the code before this rule) E 5.60°. Bound: E within 2.5° (this file's bound for one capture of a sharp pattern), and 6c
-    not run."""
+def _two_light_estimate(tmp_path, pattern, colours, softness):
+    """Two captures (96×72, 128 spp, seeds 3 and 4) of a painted sphere, the light at the bench's (3, 2.5, 5) and
+    at (−2, 1, 5), estimated together without sharp edges: (estimate, truth)."""
     from reflectfit import painted
     from reflectfit.forward import simulate
     from reflectfit.pipeline import texture as T
     from reflectfit.sensors import default_camera
 
-    tex, _ = painted.painted_texture("four", ["orange", "purplish blue", "foliage", "yellow"], size=(512, 256),
-                                     softness=0.05)
+    tex, _ = painted.painted_texture(pattern, colours, size=(512, 256), softness=softness)
     truth = painted.textured_params(tmp_path / "truth_reflectance.exr", tex)
     base = _scene(tmp_path).read_text()
     caps, scenes, sats = [], [], []
@@ -499,7 +494,17 @@ def test_two_captures_of_a_blend_take_y_from_the_texels_not_the_blend_model(tmp_
                                 read_noise=3)
         caps.append(cap)
         sats.append(info["saturation"])
-    est = T.estimate_texture(caps, scenes, default_camera(), saturation=min(sats), sharp_edges=False)
+    return T.estimate_texture(caps, scenes, default_camera(), saturation=min(sats), sharp_edges=False), truth
+
+
+def test_two_captures_of_a_blend_take_y_from_the_texels_not_the_blend_model(tmp_path):
+    """Two captures of a smooth four-colour blend through the highlight, the light moved between them: the texels
+    under one capture's highlight are seen without it in the other, so the harmonic blend of step 6c (a spatial
+    model of the body for one capture) is not made and y comes from the alternation with the texels (6b).
+    Measured 2026-12-17 (96×72, 128 spp): E 0.37°, γ −0.03 % (0.40°, −0.73 % before γ was refitted to the
+    texels); with 6c made on the same two captures (the code before this rule) E 5.60°. Bound: E within 2.5°
+    (this file's bound for one capture of a sharp pattern), and 6c not run."""
+    est, truth = _two_light_estimate(tmp_path, "four", ["orange", "purplish blue", "foliage", "yellow"], 0.05)
     assert est.diagnostics["blend_interface"] is None
     assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)
 
@@ -511,24 +516,7 @@ def test_two_captures_highlight_on_a_grey_in_one_is_fitted_by_the_blocks(tmp_pat
     8.8° (> NEUTRAL_BODY_DEG), the block fit keeps it. Measured 2026-12-17 (96×72, 128 spp): blocks, γ +0.67 %,
     E 0.89° (+0.93 %, 0.90° before γ was refitted to the texels; before the per-capture angle: level, γ +5.72 %,
     E 1.05°). Bounds: γ 2 % and E 2.5° as for one capture."""
-    from reflectfit import painted
-    from reflectfit.forward import simulate
-    from reflectfit.pipeline import texture as T
-    from reflectfit.sensors import default_camera
-
-    tex, _ = painted.painted_texture("four", ["green", "red", "blue flower", "neutral 6.5 (.44 D)"], size=(512, 256),
-                                     softness=0.03)
-    truth = painted.textured_params(tmp_path / "truth_reflectance.exr", tex)
-    base = _scene(tmp_path).read_text()
-    caps, scenes, sats = [], [], []
-    for i, light in enumerate(('x="3" y="2.5" z="5"', 'x="-2" y="1" z="5"')):
-        scenes.append(tmp_path / f"light{i}.xml")
-        scenes[-1].write_text(base.replace('x="3" y="2.5" z="5"', light))
-        cap, _, info = simulate(scenes[-1], default_camera(), truth, spp=128, seed=3 + i, full_well=8000,
-                                read_noise=3)
-        caps.append(cap)
-        sats.append(info["saturation"])
-    est = T.estimate_texture(caps, scenes, default_camera(), saturation=min(sats), sharp_edges=False)
+    est, truth = _two_light_estimate(tmp_path, "four", ["green", "red", "blue flower", "neutral 6.5 (.44 D)"], 0.03)
     assert est.diagnostics["highlight_fit"] == "blocks", est.diagnostics["highlight_fit"]
     assert abs(est.params.gamma / truth.gamma - 1) <= 0.02, est.params.gamma
     assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)
@@ -540,22 +528,6 @@ def test_two_captures_of_a_mottled_body_fit_gamma_to_the_texels(tmp_path):
     two, γ is fitted again in the alternation of step 6b to the highlights with the body the texels predict, which
     the other capture has seen without the highlight (GAMMA_FROM_TEXELS). Measured 2026-12-17 (96×72, 128 spp):
     γ +0.43 %, E 0.65° (without the refit γ −3.59 %, E 0.68°). Bounds: γ 2 %, E 2.5° as for one capture."""
-    from reflectfit import painted
-    from reflectfit.forward import simulate
-    from reflectfit.pipeline import texture as T
-    from reflectfit.sensors import default_camera
-
-    tex, _ = painted.painted_texture("mottle", ["VS3", "TCS08"], size=(512, 256), softness=0.5)
-    truth = painted.textured_params(tmp_path / "truth_reflectance.exr", tex)
-    base = _scene(tmp_path).read_text()
-    caps, scenes, sats = [], [], []
-    for i, light in enumerate(('x="3" y="2.5" z="5"', 'x="-2" y="1" z="5"')):
-        scenes.append(tmp_path / f"light{i}.xml")
-        scenes[-1].write_text(base.replace('x="3" y="2.5" z="5"', light))
-        cap, _, info = simulate(scenes[-1], default_camera(), truth, spp=128, seed=3 + i, full_well=8000,
-                                read_noise=3)
-        caps.append(cap)
-        sats.append(info["saturation"])
-    est = T.estimate_texture(caps, scenes, default_camera(), saturation=min(sats), sharp_edges=False)
+    est, truth = _two_light_estimate(tmp_path, "mottle", ["VS3", "TCS08"], 0.5)
     assert abs(est.params.gamma / truth.gamma - 1) <= 0.02, est.params.gamma
     assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)
