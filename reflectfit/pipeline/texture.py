@@ -84,8 +84,8 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    :data:`OUTLIER_CHI2`, e.g. on a boundary) keeps its value.
    (6b) Steps 5–6 alternate :data:`Y_ITERATIONS` times with y = Σ B (m − A x̂) / Σ B², x̂ each pixel's view of the
    denoised texels (with several captures, :data:`GAMMA_FROM_TEXELS`, γ too is fitted to the highlights with that
-   body in each pass, as the texels under one capture's highlight are seen without it in another); in these passes the planes leave out texels whose signal is more than
-   :data:`DENOISE_INTERFACE_MAX` interface, so that the body under a highlight is predicted from the body around it
+   body in each pass, as the texels under one capture's highlight are seen without it in another); in these
+   passes the planes leave out texels whose signal is more than :data:`DENOISE_INTERFACE_MAX` interface, so that the body under a highlight is predicted from the body around it
    rather than from values made with the current y.
    (6c) On a smooth blend under the highlight those predictions are still biased (a blend texel keeps its own
    pixels' values). So before the last pass y is refitted on a window round the highlight with the body there a
@@ -148,7 +148,8 @@ __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "d
            "BLOCK_PX", "AFFINE", "WEIGHTED",
            "HIGHLIGHT_FIT", "NEUTRAL_BODY_DEG", "LEVEL_ITERATIONS", "REGION_FIT", "REGION_EDGE_P", "REGION_MAX_CHI2",
            "REGION_MIN_PIXELS", "REGION_SE_RATIO", "INTERFACE_NEGATIVE_SHARE", "UV_SEAM_RATIO",
-           "Y_ITERATIONS", "BLEND_INTERFACE", "GAMMA_FROM_TEXELS", "DECONV_ITERATIONS", "MAX_COLOURS", "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2",
+           "Y_ITERATIONS", "BLEND_INTERFACE", "GAMMA_FROM_TEXELS", "DECONV_ITERATIONS", "MAX_COLOURS",
+           "MERGE_SIGMA", "ROBUST_CHI2", "OUTLIER_CHI2",
            "DENOISE_HALF_WIDTH", "DENOISE_FLOOR", "DENOISE_INTERFACE_MAX", "SPECTRAL_CENTRES",
            "TEXELS_PER_FOOTPRINT", "MAX_TEXTURE_SIZE", "TEXTURE_WAVELENGTHS_NM"]
 
