@@ -85,8 +85,9 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    (6b) Steps 5–6 alternate :data:`Y_ITERATIONS` times with y = Σ B (m − A x̂) / Σ B², x̂ each pixel's view of the
    denoised texels (with several captures, :data:`GAMMA_FROM_TEXELS`, γ too is fitted to the highlights with that
    body in each pass, as the texels under one capture's highlight are seen without it in another); in these
-   passes the planes leave out texels whose signal is more than :data:`DENOISE_INTERFACE_MAX` interface, so that the body under a highlight is predicted from the body around it
-   rather than from values made with the current y.
+   passes the planes leave out texels whose signal is more than :data:`DENOISE_INTERFACE_MAX` interface, so that
+   the body under a highlight is predicted from the body around it rather than from values made with the current
+   y.
    (6c) On a smooth blend under the highlight those predictions are still biased (a blend texel keeps its own
    pixels' values). So before the last pass y is refitted on a window round the highlight with the body there a
    mixture of a few colours whose weights are harmonic in the image (:mod:`.texture_blend`), and that y is kept
