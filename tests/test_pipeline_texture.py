@@ -141,6 +141,7 @@ def test_estimate_command_textured_end_to_end(tmp_path):
     assert not {"uniform_evidence", "share_of_other_colours", "largest_colour_share"} & set(d)
     report = (out / "report.md").read_text()
     assert "Uniform or textured: textured by the evidence:" in report and "uniform by the evidence" not in report
+    assert "lies on a blend of body colours" not in report          # a sharp boundary: step 6c is not used
     r = run_cli("render", out / "params.json", "--scene", scene, "--out", tmp_path / "d65.png", "--illuminant",
                 "D65", "--spp", 4)
     assert r.returncode == 0, r.stderr
@@ -531,3 +532,23 @@ def test_two_captures_of_a_mottled_body_fit_gamma_to_the_texels(tmp_path):
     est, truth = _two_light_estimate(tmp_path, "mottle", ["VS3", "TCS08"], 0.5)
     assert abs(est.params.gamma / truth.gamma - 1) <= 0.02, est.params.gamma
     assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)
+
+
+def test_report_says_when_the_highlight_lies_on_a_blend():
+    """report.md names the model E rests on when step 6c (the harmonic blend) gave y, and the remedy (a second
+    capture with the light moved, or --illuminant); not when it did not."""
+    from types import SimpleNamespace
+
+    from reflectfit.pipeline.texture_report import _report_md
+
+    def report(blend):
+        params = SimpleNamespace(alpha=0.3, beta=2.0, gamma=0.12, n=1.5, stderr={}, determined={}, extra={})
+        d = {"texture_size": [8, 4], "texels_seen": 20, "colour_clusters": 3, "illuminant_family": "daylight",
+             "highlight_pixels": 50, "theta_q_span_deg": 1.0, "blend_interface": blend}
+        result = SimpleNamespace(params=params, diagnostics=d, timings={}, warnings=[], materials=None)
+        return _report_md(result, [0.03], {"median": 0.5, "p95": 1.0}, ["params.json"])
+
+    used = report({"used": True, "colours": 3})
+    assert "lies on a blend of body colours (3 colours" in used and "second capture with the light moved" in used
+    for blend in ({"used": False, "colours": 6}, None):
+        assert "blend of body colours" not in report(blend)

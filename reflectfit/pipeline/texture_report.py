@@ -210,9 +210,18 @@ def _report_md(result, quality, de_stats, files):
         from .texture_fill import describe_fill
 
         lines += [f"Unseen texels (seen = 0) take {describe_fill(d['unseen_fill'])}."]
+    blend = d.get("blend_interface") or {}
+    body_note = []
+    if blend.get("used"):
+        # step 6c decided y: the body under the highlight is a model's continuation of the body round it
+        body_note = [f"The highlight lies on a blend of body colours ({blend.get('colours')} colours fit round it): "
+                     "its colour, hence E(λ) and every texel's colour, rests on a model of the body under it (a "
+                     "harmonic blend, docs/textures.md). A body that varies on the highlight's own scale (a mottled "
+                     "glaze, stone) is where that model is wrong; a second capture with the light moved measures "
+                     "the body under the highlight instead, or give the lamp with --illuminant."]
     lines += [decision,
               f"Illuminant family: {d.get('illuminant_family')}. Highlight pixels: {d['highlight_pixels']}, "
-              f"θQ span {d['theta_q_span_deg']:.1f}°.", "",
+              f"θQ span {d['theta_q_span_deg']:.1f}°."] + body_note + ["",
               "Re-render relative RMSE (fitted pixels): " + ", ".join(f"{q:.4f}" for q in quality) + ".",
               f"ΔE00 capture vs re-render (fitted pixels): median {de_stats['median']:.2f}, 95th percentile "
               f"{de_stats['p95']:.2f}.", "", "Timings (s): " + ", ".join(f"{k} {v:.1f}" for k, v in
