@@ -533,6 +533,8 @@ def _gamma_from_texels(fit, use, w, resid, gamma, n):
     (``resid`` = m − A x̂) and y(γ) its least-squares value; searched within a factor e^±0.3 of ``gamma``."""
     from scipy.optimize import minimize_scalar
 
+    if not np.any(use):
+        return gamma
     ww = w[use]
 
     def cost(t):
@@ -542,7 +544,7 @@ def _gamma_from_texels(fit, use, w, resid, gamma, n):
 
     g = math.log(gamma)
     res = minimize_scalar(cost, bounds=(g - 0.3, g + 0.3), method="bounded", options={"xatol": 1e-5})
-    return math.exp(float(res.x)) if res.fun <= cost(g) else gamma
+    return math.exp(float(res.x)) if res.fun < cost(g) else gamma      # a flat cost leaves γ where it was
 
 
 def _robust_weights(r, M, seg, noise):
