@@ -33,7 +33,7 @@ CHECKER_SQUARES = (12, 6)
 #: texture, 1/275 in v) every LINE_PERIOD_V, one centred on the highlight.
 LINE_WIDTH_V, LINE_PERIOD_V = 0.011, 0.055
 #: "mottle": a smooth random field (MOTTLE_WAVES cosines, periodic in u) blends two colours everywhere, as in
-#: stone, wood or a mottled glaze; its features are 1/4 to 1/12 of the sphere's circumference. "mottle-b" and
+#: stone, wood or a mottled glaze; up to 12 cycles round the sphere along u or v. "mottle-b" and
 #: "mottle-c" are the same kind of field with other seeds (MOTTLE_SEEDS).
 MOTTLE_WAVES = 12
 MOTTLE_SEEDS = {"mottle": 2026, "mottle-b": 4711, "mottle-c": 9157}

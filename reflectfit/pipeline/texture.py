@@ -96,7 +96,7 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    not harmonic and keeps the alternation's y). With one capture only: with several (the light or the view
    moved), the texels under one capture's highlight are seen without it in another, so the alternation's
    prediction of their body is a measurement, and the blend's spatial model would only bias it (two captures of
-   the smooth bench cases: E 0.14–0.78° without 6c, 0.35–7.5° with it).
+   the smooth bench cases: E 0.14–0.79° without 6c, 0.35–7.50° with it).
 7. **spectra** — E(λ) from y (:func:`reflectfit.spectral.illuminant.estimate_illuminant`, scaled as the uniform pipeline does). S(λ)
    per texel: the texel colours are quantised (k-means, :data:`SPECTRAL_CENTRES` centres in log x), the
    locally weighted Wiener estimate :func:`reflectfit.spectral.reflectance.estimate_reflectance` is made at each centre, and each
@@ -1623,7 +1623,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         resid = fit.M[use] - A[use, None] * xhat[use]
         if len(rows) > 1 and GAMMA_FROM_TEXELS:
             # several captures: the texels under one highlight are seen without it in another, so γ too is
-            # fitted to the highlights with that body (a 1-D search about the current γ)
+            # fitted to the highlights with that body (a 1-D search about the current γ); the γ standard error
+            # reported stays the block fit's (se_gamma above)
             gamma = _gamma_from_texels(fit, use, w, resid, gamma, n)
             B = fit.B(gamma, n)
         y = np.maximum((w[use] * B[use]) @ resid / max(float(np.sum(w[use] * B[use] ** 2)), 1e-300), 0.0)
