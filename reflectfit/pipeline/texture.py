@@ -530,21 +530,29 @@ class _SegmentFit:
 
 def _gamma_from_texels(fit, use, w, resid, gamma, n):
     """γ minimising Σ w (m − A x̂ − B(γ) y(γ))² over the pixels ``use``, x̂ the body predicted by the texels
-    (``resid`` = m − A x̂) and y(γ) its least-squares value; searched within a factor e^±0.3 of ``gamma``."""
+    (``resid`` = m − A x̂) and y(γ) its least-squares value; searched within a factor e^±0.3 of ``gamma``.
+    Returns (γ, B at γ for every fitted pixel); γ stays where it was when no pixel has a texel body or the cost is
+    flat."""
     from scipy.optimize import minimize_scalar
 
     if not np.any(use):
-        return gamma
+        return gamma, fit.B(gamma, n)
     ww = w[use]
+    seen = {}                                   # log γ → (cost, B): each B evaluated once
 
     def cost(t):
-        Bt = fit.B(math.exp(t), n)[use]
-        yk = (ww * Bt) @ resid / max(float(np.sum(ww * Bt ** 2)), 1e-300)
-        return float(np.sum(ww[:, None] * (resid - Bt[:, None] * yk[None, :]) ** 2))
+        if t not in seen:
+            B = fit.B(math.exp(t), n)
+            Bt = B[use]
+            yk = (ww * Bt) @ resid / max(float(np.sum(ww * Bt ** 2)), 1e-300)
+            seen[t] = (float(np.sum(ww[:, None] * (resid - Bt[:, None] * yk[None, :]) ** 2)), B)
+        return seen[t][0]
 
     g = math.log(gamma)
+    c0 = cost(g)
     res = minimize_scalar(cost, bounds=(g - 0.3, g + 0.3), method="bounded", options={"xatol": 1e-5})
-    return math.exp(float(res.x)) if res.fun < cost(g) else gamma      # a flat cost leaves γ where it was
+    t = float(res.x) if cost(float(res.x)) < c0 else g      # a flat cost leaves γ where it was
+    return math.exp(t), seen[t][1]
 
 
 def _robust_weights(r, M, seg, noise):
@@ -1625,8 +1633,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
             # several captures: the texels under one highlight are seen without it in another, so γ too is
             # fitted to the highlights with that body (a 1-D search about the current γ); the γ standard error
             # reported stays the block fit's (se_gamma above)
-            gamma = _gamma_from_texels(fit, use, w, resid, gamma, n)
-            B = fit.B(gamma, n)
+            gamma, B = _gamma_from_texels(fit, use, w, resid, gamma, n)
         y = np.maximum((w[use] * B[use]) @ resid / max(float(np.sum(w[use] * B[use] ** 2)), 1e-300), 0.0)
         y_log.append(y.copy())
     if not has.any():
