@@ -196,8 +196,27 @@ EDGE_VARIANTS = (("edges fitted on the written raster (factor 1)", {"factor": 1}
                  ("edges fitted 2x finer, least-squares bilinear", {"factor": 2, "keep_size": "lsq"}))
 
 
+LAMP_SEED = 2718     # --illuminant smooth:K / led:K draw from this seed, used nowhere else
+
+
+def probe_lamp(spec):
+    """The truth's illuminant for ``--illuminant``: a colour-science name, or ``smooth:K`` / ``led:K``, the K-th
+    lamp of ``synthetic_spectra.smooth_lamps`` / ``phosphor_leds`` drawn with :data:`LAMP_SEED` (in no library)."""
+    from reflectfit.spectra import GRID_NM, Spectrum
+
+    kind, _, k = spec.partition(":")
+    if kind in ("smooth", "led") and k.isdigit():
+        sys.path.insert(0, str(REPO / "benchmarks"))
+        from synthetic_spectra import phosphor_leds, smooth_lamps
+
+        draw = smooth_lamps if kind == "smooth" else phosphor_leds
+        return Spectrum(GRID_NM, draw(int(k) + 1, LAMP_SEED)[int(k)], name=spec)
+    return spec
+
+
 def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False, refine=False, classical=False,
-             texture_size=None, edge_variants=False, scene_name="painted_sphere.xml", command_path=False, save=None):
+             texture_size=None, edge_variants=False, scene_name="painted_sphere.xml", command_path=False, save=None,
+             illuminant="D65"):
     """The metrics of one case for the free texture, and (``materials``) for the texture regularised towards the
     true number of colours (the same estimate, then ``apply_materials``): a list of one or two dicts."""
     from reflectfit import painted
@@ -211,7 +230,7 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
     cam = default_camera()
     scene = REPO / "scenes" / scene_name
     tex, _ = painted.painted_texture(pattern, colours, size=(512, 256), softness=softness)
-    truth = painted.textured_params(tmp / f"{name}_truth.exr", tex)
+    truth = painted.textured_params(tmp / f"{name}_truth.exr", tex, illuminant=probe_lamp(illuminant))
     cap, _, info = simulate(scene, cam, truth, spp=spp, seed=0, full_well=8000, read_noise=3)
     if save is not None:
         from reflectfit.params import write_params
@@ -337,6 +356,10 @@ def main(argv=None):
     ap.add_argument("--texture-size", type=int, nargs=2, metavar=("W", "H"), default=None,
                     help="texture size of the estimates (estimate --texture-size W H; default: the capture's "
                          "footprint)")
+    ap.add_argument("--illuminant", default="D65", metavar="LAMP",
+                    help="the truth's illuminant: a colour-science name, or smooth:K / led:K, the K-th synthetic "
+                         "smooth lamp / phosphor LED of benchmarks/synthetic_spectra.py drawn with seed "
+                         f"{LAMP_SEED} (default D65)")
     ap.add_argument("--edge-variants", action="store_true",
                     help="also print rows for the edges made from the same classical texture in each way of "
                          "keeping its size: fitted on that raster (factor 1), or fitted on a 2x finer one and "
@@ -367,7 +390,7 @@ def main(argv=None):
             for r in run_case(name, pattern, colours, softness, Path(d), materials=args.materials,
                               refine=args.refine, classical=args.classical, texture_size=args.texture_size,
                               edge_variants=args.edge_variants, scene_name=(scene or ["painted_sphere.xml"])[0],
-                              command_path=args.command_path, save=args.save):
+                              command_path=args.command_path, save=args.save, illuminant=args.illuminant):
                 kind = f" {r['variant']} |" if kinds else ""
                 kind = (f" {r['decision']} |" if args.command_path else "") + kind
                 res = ""

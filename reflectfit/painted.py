@@ -173,15 +173,16 @@ __all__.append("region_purity")
 def textured_params(texture_path, texture, *, alpha=0.35, beta=3.0, gamma=0.12, n=1.5, illuminant="D65",
                     intensity_560=60.0):
     """True parameters for a painted object: ``texture`` written to ``texture_path``; E a colour-science
-    illuminant scaled to ``intensity_560`` at 560 nm."""
+    illuminant (by name) or a :class:`Spectrum`, scaled to ``intensity_560`` at 560 nm."""
     from .params import ModelParams
     from .spectra import named_illuminant
 
     texture.write(texture_path)
-    E = named_illuminant(illuminant)(GRID_NM)
+    spd = illuminant if isinstance(illuminant, Spectrum) else named_illuminant(illuminant)
+    E = spd(GRID_NM)
     E = E / np.interp(560.0, GRID_NM, E) * intensity_560
     return ModelParams(alpha=alpha, beta=beta, gamma=gamma, n=n, reflectance=texture,
-                       illuminant=Spectrum(GRID_NM, E, name=f"{illuminant}"))
+                       illuminant=Spectrum(GRID_NM, E, name=getattr(spd, "name", None) or "lamp"))
 
 
 def texel_delta_e00(estimate, truth_fn, mask, *, illuminant="D65"):
