@@ -1475,6 +1475,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     regions_silent = False            # the region fit explains the image and finds no highlight
     if HIGHLIGHT_FIT == "regions" or (HIGHLIGHT_FIT == "blocks" and REGION_FIT):
         se_blocks = _gamma_rel_se(fit, seg, w, r, gamma, n, 3 if AFFINE else 1) if gamma_ok else math.inf
+        if not se_blocks > 0:          # NaN: the blocks' cost has no curvature at their γ (not determined)
+            se_blocks = math.inf
         region = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0)
         gamma_regions, nr, xr, yr, rr_, Br, seg_r, w_r, chi2_regions, se_regions = region
         hl_r = highlight_pixels(Br, yr, xr)
