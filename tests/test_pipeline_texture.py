@@ -230,6 +230,44 @@ def test_highlight_on_a_neutral_body_is_found_by_its_level(tmp_path, monkeypatch
 
 
 @pytest.mark.slow
+def test_block_fit_with_an_undetermined_gamma_leaves_the_highlight_to_the_regions(tmp_path):
+    """lines-thin as the bench captures it (256×192, 256 spp, seed 0), under a lamp in no library: a Planckian
+    behind a smooth filter (benchmarks/synthetic_spectra.py, ``smooth_lamps(1, 2718)``, the bench's
+    ``--illuminant smooth:0``). The block fit finds a false lobe on the white body (γ 0.231 rad, 11° from the
+    body's colour, so not neutral) whose cost has no curvature there: its γ standard error was NaN, and the region
+    fit (γ 0.1204 rad, standard error 0.27 %, χ² 1.02) lost the comparison "3 × its standard error < the blocks'"
+    because NaN compares false. Measured before: γ +92.8 %, E 21.1°; after: the region fit decides, γ +0.19 %, y
+    0.33° from the true highlight colour (E 3.43°, the illuminant estimator's own error on this lamp's noise-free
+    band values, 3.45°). Bounds: γ the issue's 2 %; y 1.5°, the 96×72 tests' E bound halved (the measured value
+    with margin for the renderer's Monte Carlo noise, and far below the failure's 21°)."""
+    import sys
+
+    sys.path.insert(0, str(REPO / "benchmarks"))
+    import synthetic_spectra
+    from reflectfit import painted
+    from reflectfit.forward import simulate
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.sensors import default_camera
+    from reflectfit.spectra import GRID_NM, Spectrum
+    from reflectfit.spectral import common as sc
+
+    lamp = Spectrum(GRID_NM, synthetic_spectra.smooth_lamps(1, 2718)[0], name="filtered Planckian")
+    tex, _ = painted.painted_texture("lines", ["white 9.5 (.05 D)", "purplish blue"], size=(512, 256))
+    truth = painted.textured_params(tmp_path / "truth.exr", tex, illuminant=lamp)
+    cam = default_camera()
+    cap, _, info = simulate(SCENE, cam, truth, spp=256, seed=0, full_well=8000, read_noise=3)
+    est = estimate_texture([cap], [SCENE], cam, saturation=info["saturation"], sharp_edges=False)
+    d = est.diagnostics
+    y_true = sc.band_matrix(cam) @ truth.illuminant(GRID_NM)
+    y = np.asarray(d["band_values_y"])
+    y_angle = float(np.degrees(np.arccos(np.clip(y @ y_true / np.linalg.norm(y) / np.linalg.norm(y_true), -1, 1))))
+    print(d["highlight_fit"], f"γ {100 * (est.params.gamma / truth.gamma - 1):+.2f} %", f"y {y_angle:.2f}°")
+    assert d["highlight_fit"] == "regions", d["highlight_regions"]
+    assert abs(est.params.gamma / truth.gamma - 1) <= 0.02, est.params.gamma
+    assert y_angle <= 1.5, y_angle
+
+
+@pytest.mark.slow
 def test_level_fit_does_not_decide_on_a_smooth_blend(tmp_path, monkeypatch):
     """The held-out case four-smooth-2 (four colours, one of them grey, blended, the highlight on the blend) at
     128×96: the level fit's constant bodies are biased on a blend, so that by its own bodies the body under the
