@@ -17,7 +17,7 @@ the highlight, a painted cylinder) were added on 2026-12-17, after the method wa
 
     python benchmarks/bench_textures.py [--quick] [--classical] [--materials] [--refine] [--cases a,b] [--set S]
                                         [--texture-size W H [--edge-variants]] [--command-path] [--raster-truth]
-                                        [--save DIR]
+                                        [--save DIR] [--illuminant LAMP] [--spp N]
 
 The default rows are ``estimate_texture``'s default: the classical texels with their sharp boundaries
 reconstructed (reflectfit.pipeline.texture_edges; "edges"). With ``--classical`` the classical texture (the one
@@ -356,6 +356,10 @@ def main(argv=None):
     ap.add_argument("--texture-size", type=int, nargs=2, metavar=("W", "H"), default=None,
                     help="texture size of the estimates (estimate --texture-size W H; default: the capture's "
                          "footprint)")
+    ap.add_argument("--spp", type=int, default=256,
+                    help="samples per pixel of the simulated captures (default 256; the renderer's spectral Monte "
+                         "Carlo noise under a line or LED lamp is a colour noise real cameras do not have, so such "
+                         "lamps need more: RESULTS_textures.md, \"Lamps in no library\")")
     ap.add_argument("--illuminant", default="D65", metavar="LAMP",
                     help="the truth's illuminant: a colour-science name, or smooth:K / led:K, the K-th synthetic "
                          "smooth lamp / phosphor LED of benchmarks/synthetic_spectra.py drawn with seed "
@@ -390,7 +394,8 @@ def main(argv=None):
             for r in run_case(name, pattern, colours, softness, Path(d), materials=args.materials,
                               refine=args.refine, classical=args.classical, texture_size=args.texture_size,
                               edge_variants=args.edge_variants, scene_name=(scene or ["painted_sphere.xml"])[0],
-                              command_path=args.command_path, save=args.save, illuminant=args.illuminant):
+                              command_path=args.command_path, save=args.save, illuminant=args.illuminant,
+                              spp=args.spp):
                 kind = f" {r['variant']} |" if kinds else ""
                 kind = (f" {r['decision']} |" if args.command_path else "") + kind
                 res = ""
