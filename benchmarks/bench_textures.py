@@ -41,6 +41,12 @@ uniform is scored as a texture holding its one S(λ) everywhere. ``--save DIR`` 
 (``DIR/NAME/capture.exr``), true parameters (``truth.json``) and simulated saturation (``saturation.txt``) for the
 command itself.
 
+With ``--illuminant LAMP`` the truth is lit by another lamp than CIE D65: a colour-science name, or ``smooth:K`` /
+``led:K``, the K-th synthetic smooth lamp / phosphor LED of ``benchmarks/synthetic_spectra.py`` drawn with seed
+:data:`LAMP_SEED` (in no library); ``--spp N`` sets the captures' samples per pixel (under an LED use 1024 or more:
+the renderer's spectral Monte Carlo noise is a colour noise real cameras do not have; RESULTS_textures.md, "Lamps in
+no library").
+
 With ``--raster-truth`` the per-texel ΔE00 is also printed against the truth as the capture rendered it — the
 512×256 truth raster's bilinear field (``painted.raster_truth_function``) — rather than the sharp pattern: the two
 differ within about one truth texel of a boundary, which matters only for features a few texels wide
@@ -358,7 +364,7 @@ def main(argv=None):
                          "footprint)")
     ap.add_argument("--spp", type=int, default=256,
                     help="samples per pixel of the simulated captures (default 256; the renderer's spectral Monte "
-                         "Carlo noise under a line or LED lamp is a colour noise real cameras do not have, so such "
+                         "Carlo noise under an LED lamp is a colour noise real cameras do not have, so such "
                          "lamps need more: RESULTS_textures.md, \"Lamps in no library\")")
     ap.add_argument("--illuminant", default="D65", metavar="LAMP",
                     help="the truth's illuminant: a colour-science name, or smooth:K / led:K, the K-th synthetic "
