@@ -572,6 +572,28 @@ def test_two_captures_of_a_mottled_body_fit_gamma_to_the_texels(tmp_path):
     assert _e_angle_deg(est, truth) <= 2.5, _e_angle_deg(est, truth)
 
 
+@pytest.mark.slow
+def test_one_capture_of_a_mottled_body_fits_gamma_to_the_texels(tmp_path):
+    """The bench's mottled sphere from one capture (256×192, 256 spp, seed 0, CIE D65): the block fit's γ is biased
+    by the body varying inside its blocks (−5.95 %); fitted again in the alternation of step 6b to the highlight
+    with the body the denoised texels predict round it (GAMMA_FROM_TEXELS, now for one capture too): −1.51 %
+    (measured 2026-12-18). Bound: the issue's 2 %. E is not bounded here: from one capture it stays off on a mottle
+    (4.99° → 5.88°; RESULTS_textures.md, "Lamps in no library")."""
+    from reflectfit import painted
+    from reflectfit.forward import simulate
+    from reflectfit.pipeline.texture import estimate_texture
+    from reflectfit.sensors import default_camera
+
+    tex, _ = painted.painted_texture("mottle", ["VS3", "TCS08"], size=(512, 256), softness=0.5)
+    truth = painted.textured_params(tmp_path / "truth.exr", tex)
+    cam = default_camera()
+    cap, _, info = simulate(SCENE, cam, truth, spp=256, seed=0, full_well=8000, read_noise=3)
+    est = estimate_texture([cap], [SCENE], cam, saturation=info["saturation"], sharp_edges=False)
+    print(f"γ {100 * (est.params.gamma / truth.gamma - 1):+.2f} %")
+    assert est.diagnostics["highlight_fit"] == "blocks", est.diagnostics["highlight_fit"]
+    assert abs(est.params.gamma / truth.gamma - 1) <= 0.02, est.params.gamma
+
+
 def test_report_says_when_the_highlight_lies_on_a_blend():
     """report.md names the model E rests on when step 6c (the harmonic blend) gave y, and the remedy (a second
     capture with the light moved, or --illuminant); not when it did not."""

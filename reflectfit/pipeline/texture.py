@@ -83,8 +83,9 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    alone would pull each band flat); a texel far from its plane (χ² with K degrees of freedom above
    :data:`OUTLIER_CHI2`, e.g. on a boundary) keeps its value.
    (6b) Steps 5–6 alternate :data:`Y_ITERATIONS` times with y = Σ B (m − A x̂) / Σ B², x̂ each pixel's view of the
-   denoised texels (with several captures, :data:`GAMMA_FROM_TEXELS`, γ too is fitted to the highlights with that
-   body in each pass, as the texels under one capture's highlight are seen without it in another); in these
+   denoised texels (:data:`GAMMA_FROM_TEXELS`: γ too is fitted to the highlights with that body in each pass; with
+   several captures the texels under one capture's highlight are seen without it in another, with one the body
+   under the highlight is the planes' prediction from the body around it); in these
    passes the planes leave out texels whose signal is more than :data:`DENOISE_INTERFACE_MAX` interface, so that
    the body under a highlight is predicted from the body around it rather than from values made with the current
    y.
@@ -170,7 +171,8 @@ Y_ITERATIONS = 3
 #: Whether y is refitted with the body under the highlight a harmonic blend of the colours round it, where the
 #: evidence says it is one (step 6c, :mod:`.texture_blend`).
 BLEND_INTERFACE = True
-#: With several captures, γ is also fitted in the alternation of step 6b, with the body the texels predict.
+#: Whether γ is also fitted in the alternation of step 6b, with the body the texels predict (one capture or
+#: several; benchmarks/RESULTS_textures.md, "γ from the texels" and "Lamps in no library").
 GAMMA_FROM_TEXELS = True
 #: SIRT iterations that undo the blur of the pixels' footprints on the texels (step 5). Off: measured on the
 #: benchmark's seven 256×192 cases, 8 iterations lower the render errors (new illuminant 1.6–3.9 % → 2.4–3.6 %) but
@@ -1587,8 +1589,15 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     good = lit & (A > 0.02 * np.max(A))
 
     # texels (steps 5, 6), alternating with y (step 6b) ----------------------------------------------------------
-    size = tuple(int(s) for s in texture_size) if texture_size is not None else texture_size_for(geometry, rows)
+    footprint_size = texture_size_for(geometry, rows)
+    size = tuple(int(s) for s in texture_size) if texture_size is not None else footprint_size
     Wt, Ht = size
+    # γ from the texels (GAMMA_FROM_TEXELS) with one capture: the body under the highlight is the planes' prediction
+    # from the texels round it, so only where texels resolve the capture's pixel footprint (a coarser texture pools
+    # the lobe into the texels and γ drifts in each pass: 96×72, 32×16 texels, +22 %), and not after the level fit
+    # (a neutral body, whose texels have the lobe's colour: lines, +14 %)
+    refit_gamma = GAMMA_FROM_TEXELS and (len(rows) > 1 or (
+        highlight_fit != "level" and Wt >= footprint_size[0] and Ht >= footprint_size[1]))
     T = Wt * Ht
     K = camera.num_bands
     var_x = (noise[0] * np.maximum(fit.M, 0) + noise[1]) / np.maximum(A, 1e-300)[:, None] ** 2
@@ -1631,10 +1640,12 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
             xhat[offsets[c] + np.flatnonzero(u)] = fp.view(texel_x)
         use = good & np.all(np.isfinite(xhat), axis=1)
         resid = fit.M[use] - A[use, None] * xhat[use]
-        if len(rows) > 1 and GAMMA_FROM_TEXELS:
-            # several captures: the texels under one highlight are seen without it in another, so γ too is
-            # fitted to the highlights with that body (a 1-D search about the current γ); the γ standard error
-            # reported stays the block fit's (se_gamma above)
+        if refit_gamma:
+            # γ too is fitted to the highlights with that body (a 1-D search about the current γ): with several
+            # captures the texels under one highlight are seen without it in another; with one, the body under
+            # it is the planes' prediction from the body round it, which follows a body varying inside the block
+            # fit's blocks better than their affine bodies do. The γ standard error reported stays the block
+            # fit's (se_gamma above)
             gamma, B = _gamma_from_texels(fit, use, w, resid, gamma, n)
         y = np.maximum((w[use] * B[use]) @ resid / max(float(np.sum(w[use] * B[use] ** 2)), 1e-300), 0.0)
         y_log.append(y.copy())
