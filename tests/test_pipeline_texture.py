@@ -591,7 +591,28 @@ def test_one_capture_of_a_mottled_body_fits_gamma_to_the_texels(tmp_path):
     est = estimate_texture([cap], [SCENE], cam, saturation=info["saturation"], sharp_edges=False)
     print(f"γ {100 * (est.params.gamma / truth.gamma - 1):+.2f} %")
     assert est.diagnostics["highlight_fit"] == "blocks", est.diagnostics["highlight_fit"]
+    g_log = est.diagnostics["gamma_iterations"]
+    assert len(g_log) > 1 and g_log[-1] == est.params.gamma and g_log[0] != g_log[-1], g_log
     assert abs(est.params.gamma / truth.gamma - 1) <= 0.02, est.params.gamma
+
+
+def test_report_says_when_gamma_was_refitted_to_the_texels():
+    """report.md gives the highlight fit's γ and the refitted one when the refit to the texels' body moved γ, and
+    says whose standard error the table shows; nothing when it did not move."""
+    from types import SimpleNamespace
+
+    from reflectfit.pipeline.texture_report import _report_md
+
+    def report(g_log):
+        params = SimpleNamespace(alpha=0.3, beta=2.0, gamma=g_log[-1], n=1.5, stderr={}, determined={}, extra={})
+        d = {"texture_size": [8, 4], "texels_seen": 20, "colour_clusters": 3, "illuminant_family": "daylight",
+             "highlight_pixels": 50, "theta_q_span_deg": 1.0, "blend_interface": None, "gamma_iterations": g_log}
+        result = SimpleNamespace(params=params, diagnostics=d, timings={}, warnings=[], materials=None)
+        return _report_md(result, [0.03], {"median": 0.5, "p95": 1.0}, ["params.json"])
+
+    moved = report([0.11286, 0.1170, 0.11819])
+    assert "0.11286 rad from the highlight fit" in moved and "0.11819 rad (+4.72 %)" in moved, moved
+    assert "refitted" not in report([0.12, 0.12, 0.12]) and "refitted" not in report([0.12])
 
 
 def test_report_says_when_the_highlight_lies_on_a_blend():

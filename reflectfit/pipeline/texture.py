@@ -1602,6 +1602,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     K = camera.num_bands
     var_x = (noise[0] * np.maximum(fit.M, 0) + noise[1]) / np.maximum(A, 1e-300)[:, None] ** 2
     y_log = [y.copy()]
+    gamma_log = [float(gamma)]
     sel_c = [good[offsets[c]:offsets[c + 1]] for c in range(len(rows))]
     footprints = [_Footprints(g, rr[u], size) for g, rr, u in zip(geometry, rows, sel_c)]
     vs = [np.maximum(var_x[offsets[c]:offsets[c + 1]][u], 1e-300) for c, u in enumerate(sel_c)]
@@ -1647,6 +1648,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
             # fit's blocks better than their affine bodies do. The γ standard error reported stays the block
             # fit's (se_gamma above)
             gamma, B = _gamma_from_texels(fit, use, w, resid, gamma, n)
+            gamma_log.append(float(gamma))
         y = np.maximum((w[use] * B[use]) @ resid / max(float(np.sum(w[use] * B[use] ** 2)), 1e-300), 0.0)
         y_log.append(y.copy())
     if not has.any():
@@ -1740,6 +1742,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     timings["total"] = time.perf_counter() - t_start
     report("spectra", 1.0, "done")
     diagnostics["y_iterations"] = [[float(v) for v in yy] for yy in y_log]
+    # γ before and after each refit to the texels' body (GAMMA_FROM_TEXELS; one entry when it was not made)
+    diagnostics["gamma_iterations"] = gamma_log
     return TextureEstimate(params=params, gamma_rad=float(gamma), n=float(n), y=y,
                            pixel_x=[xp[offsets[c]:offsets[c + 1]] for c in range(len(rows))],
                            pixel_labels=[labels[offsets[c]:offsets[c + 1]] for c in range(len(rows))],

@@ -196,6 +196,11 @@ def _report_md(result, quality, de_stats, files):
         se = p.stderr.get(k)
         lines.append(f"| {k} | {getattr(p, k):.6g} | {'—' if se is None or not math.isfinite(se) else f'{se:.3g}'} "
                      f"| {p.determined.get(k)} |")
+    g_log = d.get("gamma_iterations") or []
+    if len(g_log) > 1 and g_log[-1] != g_log[0]:
+        lines += ["", f"γ: {g_log[0]:.5g} rad from the highlight fit, refitted to the body the texels predict under "
+                  f"the highlight: {g_log[-1]:.5g} rad ({100 * (g_log[-1] / g_log[0] - 1):+.2f} %). Its standard error "
+                  "above is the highlight fit's."]
     W, H = d["texture_size"]
     evidence = d.get("texture_evidence", p.extra.get("diagnostics", {}).get("texture_evidence"))
     if evidence is not None:
