@@ -220,6 +220,21 @@ def probe_lamp(spec):
     return spec
 
 
+def own_floor_deg(spec):
+    """Spectral angle (400–700 nm) of ``estimate_illuminant`` from the lamp's noise-free band values under the
+    default camera (0.5 % declared noise): what any estimate of E from a highlight of that lamp starts from."""
+    from reflectfit.sensors import default_camera
+    from reflectfit.spectra import GRID_NM, named_illuminant
+    from reflectfit.spectral import common as sc
+    from reflectfit.spectral.illuminant import estimate_illuminant
+
+    lamp = probe_lamp(spec)
+    E = (named_illuminant(lamp) if isinstance(lamp, str) else lamp)(GRID_NM)
+    cam = default_camera()
+    est = estimate_illuminant(sc.band_matrix(cam) @ E, cam, noise=0.005)
+    return sc.spectral_angle_deg(est.spectrum.values, E)
+
+
 def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False, refine=False, classical=False,
              texture_size=None, edge_variants=False, scene_name="painted_sphere.xml", command_path=False, save=None,
              illuminant="D65"):
@@ -369,7 +384,8 @@ def main(argv=None):
     ap.add_argument("--illuminant", default="D65", metavar="LAMP",
                     help="the truth's illuminant: a colour-science name, or smooth:K / led:K, the K-th synthetic "
                          "smooth lamp / phosphor LED of benchmarks/synthetic_spectra.py drawn with seed "
-                         f"{LAMP_SEED} (default D65)")
+                         f"{LAMP_SEED} (default D65); the last line then gives the illuminant estimator's own "
+                         "angle for it, the floor of the E column")
     ap.add_argument("--edge-variants", action="store_true",
                     help="also print rows for the edges made from the same classical texture in each way of "
                          "keeping its size: fitted on that raster (factor 1), or fitted on a 2x finer one and "
@@ -440,6 +456,9 @@ def main(argv=None):
               f"(fitted {e.get('junction_fitted', 0)}); {e['seconds']:.1f} s")
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(f"\npeak RSS of this process: {peak:.0f} MiB")
+    if args.illuminant != "D65":
+        print(f"the illuminant estimator's own angle for {args.illuminant} from its noise-free band values (0.5 % "
+              f"declared), the floor of the E column: {own_floor_deg(args.illuminant):.2f}°")
 
 
 if __name__ == "__main__":
