@@ -593,10 +593,12 @@ def _gamma_stderr(fit, seg, w, gamma, n, sigma2):
 
 def _gamma_rel_se(fit, seg, w, r, gamma, n, per_segment):
     """γ's relative standard error (:func:`_gamma_stderr`) with σ̂² the weighted residual variance per value,
-    ``per_segment`` body coefficients per segment and band (1 constant, 3 affine)."""
+    ``per_segment`` body coefficients per segment and band (1 constant, 3 affine), for comparing fits: infinite
+    where the cost has no curvature at γ (γ not determined; a NaN would lose every comparison it should win)."""
     dof = max(r.size - (int(seg.max()) + 1) * per_segment * r.shape[1], 1)
     sigma2 = float(np.sum(w[:, None] * r ** 2) / dof)
-    return _gamma_stderr(fit, seg, w, gamma, n, sigma2) / gamma
+    se = _gamma_stderr(fit, seg, w, gamma, n, sigma2) / gamma
+    return se if se > 0 else math.inf
 
 
 def _level_fit(fit, lit, noise, *, gamma0, n0, fit_n=False, warm=None):
@@ -1477,8 +1479,6 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     regions_silent = False            # the region fit explains the image and finds no highlight
     if HIGHLIGHT_FIT == "regions" or (HIGHLIGHT_FIT == "blocks" and REGION_FIT):
         se_blocks = _gamma_rel_se(fit, seg, w, r, gamma, n, 3 if AFFINE else 1) if gamma_ok else math.inf
-        if not se_blocks > 0:          # NaN: the blocks' cost has no curvature at their γ (not determined)
-            se_blocks = math.inf
         region = _region_fit(fit, lit, noise, geometry, rows, gamma0=gamma0, n0=n0)
         gamma_regions, nr, xr, yr, rr_, Br, seg_r, w_r, chi2_regions, se_regions = region
         hl_r = highlight_pixels(Br, yr, xr)
