@@ -212,7 +212,6 @@ def probe_lamp(spec):
 
     kind, _, k = spec.partition(":")
     if kind in ("smooth", "led") and k.isdigit():
-        sys.path.insert(0, str(REPO / "benchmarks"))
         from synthetic_spectra import phosphor_leds, smooth_lamps
 
         draw = smooth_lamps if kind == "smooth" else phosphor_leds

@@ -182,7 +182,7 @@ def textured_params(texture_path, texture, *, alpha=0.35, beta=3.0, gamma=0.12, 
     E = spd(GRID_NM)
     E = E / np.interp(560.0, GRID_NM, E) * intensity_560
     return ModelParams(alpha=alpha, beta=beta, gamma=gamma, n=n, reflectance=texture,
-                       illuminant=Spectrum(GRID_NM, E, name=getattr(spd, "name", None) or "lamp"))
+                       illuminant=Spectrum(GRID_NM, E, name=spd.name))
 
 
 def texel_delta_e00(estimate, truth_fn, mask, *, illuminant="D65"):
