@@ -10,6 +10,8 @@ Subsets and bounds (noise-free band values, default camera unless stated):
   the truth lies within two half-widths of the 68 % interval at ≥ 80 % of 400–700 nm in at least 70 % of the
   lamps (the benchmark's full-set figure is in benchmarks/RESULTS_generalisation.md), with a median relative
   half-width ≤ 0.3 (not uselessly wide);
+* the same on held-in measured lamps, each left out with its neighbours within 3° (every 20th by name): at
+  least 60 % of them covered with the calibrated draws, 20 points more than with the plain posterior's;
 * reflectance calibration: on 12 held-in TM-30 samples (prior without TM-30) and 12 synthetic reflectances of
   the training seed 1000, under a 3000 K Planckian and daylight 5500 K estimated with their draws, the truth lies
   within two half-widths at ≥ 80 % of 400–700 nm in at least 70 % of the cases (the held-in sets of
@@ -116,6 +118,37 @@ def test_illuminant_intervals_are_calibrated(camera, A):
         cov.append(c)
         width.append(w)
     assert np.mean(np.array(cov) >= 0.8) >= 0.7
+    assert np.median(width) <= 0.3
+
+
+def test_illuminant_intervals_are_calibrated_on_held_in_measured_lamps(camera, A):
+    """Every 20th held-in measured lamp (sorted names; the defaults' candidates, so no test spectrum), each with
+    every candidate within 3° left out: with the calibrated draws (settings.INTERVAL_TEMPERATURE,
+    INTERVAL_INFLATION) at least 60 % of them have the truth within two half-widths at ≥ 80 % of 400–700 nm —
+    the stage chose the setting for 80 % on 140 such lamps on two cameras, and 60 % is two binomial standard
+    errors (√(0.8·0.2/19) ≈ 0.09) below that — and at least 20 points more than with the plain posterior's
+    draws (42 % of these 19 lamps); not uselessly wide (median relative half-width ≤ 0.3); the estimate itself
+    is the same."""
+    from reflectfit.spectral.illuminant.library import measured_candidates
+
+    allm = measured_candidates()
+    cov = {True: [], False: []}
+    width = []
+    for name in sorted(allm)[3::20]:
+        E = allm[name]
+        exclude = tuple(k for k, v in allm.items() if sc.spectral_angle_deg(v, E) < 3.0)
+        s = A @ E                       # noise-free: E itself is on the estimate's scale
+        values = []
+        for calibrated in (True, False):
+            est = estimate_illuminant(s, camera, exclude=exclude, near_duplicate_deg=3.0, calibrated=calibrated)
+            c, w = _coverage(E, est.spectrum.values, *est.interval())
+            cov[calibrated].append(c)
+            values.append(est.spectrum.values)
+            if calibrated:
+                width.append(w)
+        assert np.array_equal(values[0], values[1])
+    calibrated, plain = np.mean(np.array(cov[True]) >= 0.8), np.mean(np.array(cov[False]) >= 0.8)
+    assert calibrated >= 0.6 and calibrated >= plain + 0.2, (calibrated, plain)
     assert np.median(width) <= 0.3
 
 

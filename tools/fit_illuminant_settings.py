@@ -14,9 +14,9 @@ points worse (median ΔE00 0.90 against 0.44) — recorded in benchmarks/RESULTS
 ``--stage family`` searches the families' prior log-weights (``--new-family F`` starts a registered family
 absent, so that adding it is a change the search must accept); ``--stage correction`` searches the correction's
 amplitude and length scale, ``--stage scales`` the hyperprior on its amplitude; with ``--guard`` they compare
-lamp kinds (see their docstrings).
+lamp kinds (see their docstrings).  ``--stage interval`` calibrates the posterior draws (not the estimate).
 
-Usage: ``PYTHONPATH=. python tools/fit_illuminant_settings.py [--lamps N] [--stage gp|family|correction]``
+Usage: ``PYTHONPATH=. python tools/fit_illuminant_settings.py [--lamps N] [--stage gp|family|correction|scales|interval]``
 """
 
 import argparse
@@ -75,11 +75,12 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--lamps", type=int, default=20, help="measured held-in lamps (and half as many of each "
                     "synthetic kind)")
-    ap.add_argument("--stage", choices=("gp", "family", "correction", "scales"), default="gp",
+    ap.add_argument("--stage", choices=("gp", "family", "correction", "scales", "interval"), default="gp",
                     help="gp: the smooth candidate's and the correction's settings (default); family: the families' "
                     "prior log-weights (settings.FAMILY_LOG_PRIOR), the GP settings as shipped; correction: the "
                     "correction's amplitude and length scale on a grid, criterion and guard as the family stage's; "
-                    "scales: the correction amplitude's hyperprior (settings.CORRECTION_SCALES)")
+                    "scales: the correction amplitude's hyperprior (settings.CORRECTION_SCALES); interval: the "
+                    "calibration of the posterior draws (settings.INTERVAL_TEMPERATURE, INTERVAL_INFLATION)")
     ap.add_argument("--daylights", type=int, default=0, help="also CIE daylights of random CCT (4000–10000 K) among "
                     "the held-in lamps")
     ap.add_argument("--guard", type=float, default=None, help="family stage: criterion the mean over lamp kinds, "
@@ -95,6 +96,8 @@ def main():
         cams.append((cam, sc.band_matrix(cam)))
     lamps = held_in(args.lamps, daylights=args.daylights)
     print(f"{len(lamps)} held-in lamps, cameras alternating\n")
+    if args.stage == "interval":
+        return interval_stage(lamps, cams, workers=args.workers)
     print("| stage | smooth amplitude | smooth length nm | correction amplitude | correction length nm "
           "| mean white ΔE00 (criterion) | Σ log evidence | median white ΔE00 | median smoothed angle ° |")
     print("|---|---:|---:|---:|---:|---:|---:|---:|---:|")
@@ -342,6 +345,85 @@ def correction_stage(lamps, cams, guard=None, workers=1):
         best = shipped
     print(f"\nchosen: CORRECTION_AMPLITUDE = {best[0]}, CORRECTION_LENGTH_NM = {best[1]:g} "
           f"(criterion {results[best][0]:.3f}; shipped {crit0:.3f})")
+
+
+
+#: ``--stage interval``'s grid: (INTERVAL_TEMPERATURE, INTERVAL_INFLATION); (1, 1) is the plain posterior.
+INTERVAL_GRID = tuple(itertools.product((1.0, 0.5, 0.3, 0.2), (1.0, 1.25, 1.5, 2.0)))
+INTERVAL_NOISES = (0.0, 0.02)
+
+
+def _interval_lamp(task):
+    """Coverage and median relative half-width of one held-in lamp's 68 % interval under every grid option.
+
+    The candidates are fitted once; each option only redraws (the estimate does not depend on it)."""
+    from reflectfit.spectral.illuminant import N_SAMPLES, _fit_candidates, _summarise
+    from reflectfit.spectral.illuminant.library import HELD_OUT_TEST_SPECTRA, NEAR_DUPLICATE_DEG
+
+    (name, e, is_measured), cam, noise, seed = task
+    A = sc.band_matrix(cam)
+    s = A @ e
+    if noise > 0:
+        s = s * (1.0 + noise * np.random.default_rng(seed).standard_normal(s.size))
+    s = np.maximum(s, 1e-12)
+    if is_measured:     # itself and every candidate within 3° left out, as the benchmark does
+        exclude = tuple(k for k, v in measured_candidates().items() if sc.spectral_angle_deg(v, e) < 3.0)
+        near = 3.0
+    else:
+        exclude, near = HELD_OUT_TEST_SPECTRA, NEAR_DUPLICATE_DEG
+    from reflectfit.spectral.illuminant import ILLUMINANT_METHODS
+
+    fits, A, s, sigma = _fit_candidates(s, cam, noise if noise > 0 else None, exclude, tuple(ILLUMINANT_METHODS), near)
+    out = []
+    for option in INTERVAL_GRID:
+        est = _summarise(fits, A, s, sigma, N_SAMPLES, 0, option)
+        v = est.spectrum.values
+        p = A @ e
+        truth = e * float(p @ s) / float(p @ p)
+        lo, hi = est.interval()
+        half = 0.5 * (hi - lo)
+        vis = sc.VISIBLE
+        out.append((float(np.mean(np.abs(truth - v)[vis] <= 2.0 * half[vis] + 1e-12)),
+                    float(np.median(half[vis] / np.maximum(np.abs(v[vis]), 1e-12)))))
+    return out
+
+
+def interval_stage(lamps, cams, workers=1):
+    """The calibration of the posterior draws (``settings.INTERVAL_TEMPERATURE``, ``INTERVAL_INFLATION``).
+
+    Every held-in lamp noise-free and with 2 % noise per band (seed 1000 + index). Criterion, as for the
+    reflectance draws (``tools/fit_reflectance_settings.py --stage interval``): among the options with ≥ 80 % of
+    each lamp kind's lamps at coverage ≥ 0.8 (the truth within two half-widths of the 68 % interval at ≥ 80 % of
+    400–700 nm) at both noise levels, the one with the smallest median relative half-width over all cases."""
+    kinds = np.array([_kind(n, m) for n, _, m in lamps])
+    tasks = [(lamp, cams[i % len(cams)][0], noise, 1000 + i) for noise in INTERVAL_NOISES
+             for i, lamp in enumerate(lamps)]
+    res = np.array(_pool_map(workers)(_interval_lamp, tasks))          # (cases, options, 2)
+    case_kind = np.concatenate([kinds] * len(INTERVAL_NOISES))
+    case_noise = np.repeat(INTERVAL_NOISES, len(lamps))
+    cols = [(k, nz) for nz in INTERVAL_NOISES for k in sorted(set(kinds))]
+    print("\nShare of lamps with coverage ≥ 0.8 per kind and noise (median relative half-width); last column: "
+          "median relative half-width over all cases.\n")
+    print("| temperature | inflation | " + " | ".join(f"{k} {nz:.0%}" for k, nz in cols) + " | all: width |")
+    print("|---:|---:|" + "---|" * len(cols) + "---:|")
+    ok = []
+    for j, (tau, g) in enumerate(INTERVAL_GRID):
+        cells, passes = [], True
+        for k, nz in cols:
+            sel = (case_kind == k) & (case_noise == nz)
+            share = float(np.mean(res[sel, j, 0] >= 0.8))
+            passes &= share >= 0.8
+            cells.append(f"{share:.0%} ({np.median(res[sel, j, 1]):.3f})")
+        width = float(np.median(res[:, j, 1]))
+        if passes:
+            ok.append((width, tau, g))
+        print(f"| {tau:g} | {g:g} | " + " | ".join(cells) + f" | {width:.3f} |", flush=True)
+    if not ok:
+        print("\nno option meets the criterion; INTERVAL_TEMPERATURE, INTERVAL_INFLATION stay (1, 1)")
+        return
+    width, tau, g = min(ok)
+    print(f"\nchosen: INTERVAL_TEMPERATURE = {tau:g}, INTERVAL_INFLATION = {g:g} (median relative half-width "
+          f"{width:.3f}; plain posterior {float(np.median(res[:, 0, 1])):.3f})")
 
 
 if __name__ == "__main__":

@@ -5,7 +5,9 @@ illuminant, so its band values are ``s_k = t · ∫ E(λ) c_k(λ) dλ`` with an 
 band values say little about a spectrum of 95 samples, so :func:`estimate_illuminant` compares candidate
 models of E by their **evidence** — the marginal likelihood of the band values under the sensor noise
 (Laplace approximation, :mod:`reflectfit.spectral.laplace`) — and returns the posterior mean over candidates of
-their MAP spectra, with posterior draws (model-averaged over candidates) from which the 68 % interval is taken.
+their MAP spectra, with posterior draws (model-averaged over candidates) from which the 68 % interval is taken;
+the draws are calibrated on held-in lamps (a tempered model posterior and a widened Laplace covariance,
+:data:`.settings.INTERVAL_TEMPERATURE`, :data:`.settings.INTERVAL_INFLATION`).
 
 Methods (the registry :data:`ILLUMINANT_METHODS`, one module each, in the manner of ``colour.recovery``):
 
@@ -86,7 +88,8 @@ class IlluminantEstimate:
     explained : bool
         Whether Σ χ² is within the 99 % quantile of χ²_K: the band values are reproduced within their noise.
     samples : array of shape (N, W)
-        Posterior draws of E(λ) on :data:`GRID_NM` (model-averaged over candidates), same scale as ``spectrum``.
+        Posterior draws of E(λ) on :data:`GRID_NM` (model-averaged over candidates, calibrated: see
+        :data:`.settings.INTERVAL_TEMPERATURE`), same scale as ``spectrum``.
     sigma : array of shape (K,)
         The band standard deviations used (band units).
     """
@@ -109,7 +112,7 @@ class IlluminantEstimate:
 
 def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TEST_SPECTRA,
                         methods=tuple(ILLUMINANT_METHODS), near_duplicate_deg=NEAR_DUPLICATE_DEG,
-                        n_samples=N_SAMPLES, seed=0):
+                        n_samples=N_SAMPLES, seed=0, calibrated=True):
     """Estimate an illuminant's spectral power distribution from its band values.
 
     Parameters
@@ -135,6 +138,9 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
         Posterior draws kept on the estimate.
     seed : int, optional
         Seed of those draws.
+    calibrated : bool, optional
+        Calibrate the draws (:data:`.settings.INTERVAL_TEMPERATURE`, :data:`.settings.INTERVAL_INFLATION`);
+        ``False`` gives the plain Laplace posterior's. The estimate is the same either way.
 
     Returns
     -------
@@ -146,6 +152,13 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
         Band values of the wrong length, NaN/inf, negative or all zero; unknown names in ``exclude`` or
         ``methods``.
     """
+    fits, A, s, sigma = _fit_candidates(band_values, camera, noise, exclude, methods, near_duplicate_deg)
+    calibration = (settings.INTERVAL_TEMPERATURE, settings.INTERVAL_INFLATION) if calibrated else (1.0, 1.0)
+    return _summarise(fits, A, s, sigma, n_samples, seed, calibration)
+
+
+def _fit_candidates(band_values, camera, noise, exclude, methods, near_duplicate_deg):
+    """Every candidate's Laplace fit, best evidence first: ``(fits, A, s, sigma)``."""
     s = check_band_values(band_values, camera, "illuminant band values")
     methods = tuple(methods)
     unknown = set(methods) - set(ILLUMINANT_METHODS)
@@ -163,10 +176,11 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
     for f in fits:
         f.log_evidence += settings.FAMILY_LOG_PRIOR.get(f.candidate.family, 0.0)
     fits.sort(key=lambda f: -f.log_evidence)
-    return _summarise(fits, A, s, sigma, n_samples, seed)
+    return fits, A, s, sigma
 
 
-def _summarise(fits, A, s, sigma, n_samples, seed):
+def _summarise(fits, A, s, sigma, n_samples, seed, calibration=(1.0, 1.0)):
+    """The estimate from the fits; ``calibration`` = (temperature, inflation) of the draws only."""
     from scipy.stats import chi2 as chi2_dist
 
     logz = np.array([f.log_evidence for f in fits])
@@ -182,10 +196,14 @@ def _summarise(fits, A, s, sigma, n_samples, seed):
     chi2 = ((m - s) / sigma) ** 2
     rng = np.random.default_rng(seed)
     draws = []
-    counts = rng.multinomial(int(n_samples), w) if n_samples > 0 else np.zeros(len(fits), int)
+    # the draws are calibrated (settings.INTERVAL_TEMPERATURE, settings.INTERVAL_INFLATION); the estimate is not
+    tau, g = calibration
+    wd = np.exp(tau * (logz - logz.max()))
+    wd /= wd.sum()
+    counts = rng.multinomial(int(n_samples), wd) if n_samples > 0 else np.zeros(len(fits), int)
     for f, n in zip(fits, counts):
         if n:
-            draws.append(f.sample_spectra(int(n), rng))
+            draws.append(f.sample_spectra(int(n), rng, inflation=g))
     samples = np.concatenate(draws) if draws else None
     return IlluminantEstimate(
         spectrum=Spectrum(GRID_NM, np.maximum(E, 0.0), name=f"estimated illuminant ({best.candidate.family})"),

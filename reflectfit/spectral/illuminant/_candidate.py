@@ -106,13 +106,14 @@ class CandidateFit:
     laplace: object
     parameters: dict
 
-    def sample_spectra(self, n, rng):
-        """``n`` draws of E(λ) from the Laplace posterior, array of shape (n, W)."""
+    def sample_spectra(self, n, rng, inflation=1.0):
+        """``n`` draws of E(λ) from the Laplace posterior, its covariance times ``inflation²``; shape (n, W)."""
         c = self.candidate
         p = len(c.lower)
         lo = np.concatenate([[-np.inf], c.lower, np.full(c.correction.shape[1], -np.inf)])
         hi = np.concatenate([[np.inf], c.upper, np.full(c.correction.shape[1], np.inf)])
-        U = self.laplace.samples(n, rng, lo, hi)
+        U = self.laplace.samples(n, rng)
+        U = np.clip(self.laplace.u + float(inflation) * (U - self.laplace.u), lo, hi)
         return np.array([_spectrum(c, u, p) for u in U])
 
 

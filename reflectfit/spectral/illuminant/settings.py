@@ -10,7 +10,7 @@ cameras, over a grid).  Its output is recorded in ``benchmarks/RESULTS_generalis
 
 __all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "CORRECTION_AMPLITUDE", "CORRECTION_LENGTH_NM",
            "CORRECTION_SCALES", "CORRECTION_SCALED_FAMILIES", "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM",
-           "PHOSPHOR_COMPONENTS", "FAMILY_LOG_PRIOR"]
+           "PHOSPHOR_COMPONENTS", "FAMILY_LOG_PRIOR", "INTERVAL_TEMPERATURE", "INTERVAL_INFLATION"]
 
 #: Gaussian-process prior of the ``smooth`` candidate on ln E(λ): amplitude (natural-log units) and
 #: squared-exponential length scale (nm).
@@ -65,3 +65,17 @@ PHOSPHOR_COMPONENTS = 4
 #: lamp kinds measured / smooth / LED / daylight, a change refused if any kind's mean or 90th percentile white ΔE00
 #: rises by more than 5 %) no weight of any family passes on 140 held-in lamps, so the weights stay at 0.
 FAMILY_LOG_PRIOR = {}
+
+#: Calibration of the posterior draws of E (not of the estimate, nor of the reported posterior): the draws take
+#: the candidates in proportion to ``evidence ** INTERVAL_TEMPERATURE`` (a tempered, "safe Bayes" model posterior:
+#: under misspecification — a lamp in no family or library — the exact posterior concentrates on one candidate
+#: that is wrong with confidence), and each candidate's Laplace covariance is multiplied by
+#: ``INTERVAL_INFLATION²``.  Chosen by ``tools/fit_illuminant_settings.py --stage interval``: on the held-in lamps
+#: (measured LOO, synthetic smooth, synthetic LEDs; noise-free and 2 %), the pair with the smallest median relative
+#: half-width among those with ≥ 80 % of each kind's lamps at coverage ≥ 0.8 (benchmarks/RESULTS_generalisation.md,
+#: "Settings: illuminant interval calibration").  (1, 1) is the uncalibrated Laplace posterior.  On 140 held-in
+#: measured lamps (each with every candidate within 3° left out), 70 smooth lamps and 70 LEDs, the two shipped
+#: cameras alternating, the measured lamps covered went 56 % → 80 % noise-free and 70 % → 80 % at 2 % noise
+#: (smooth 91 → 100 %, LEDs 93 → 97 %), the median relative half-width 0.058 → 0.100.
+INTERVAL_TEMPERATURE = 0.2
+INTERVAL_INFLATION = 1.25
