@@ -24,6 +24,10 @@ S RMSE     RMSE over 400–700 nm of S after the best positive scale onto S_true
 αS err     RMSE over 400–700 nm of α·S − α_true·S_true, relative to the RMS of α_true·S_true
 E angle    spectral angle (degrees, 400–700 nm) between estimated and true E
 refined    whether the refinement's result was kept (better on both check renders)
+E / S interval cover
+           share of 400–700 nm where the truth (best-scaled onto the estimate) lies within two half-widths of
+           params.json's 68 % interval (``illuminant_interval``, ``reflectance_interval``); — for a spectrum given
+           or assumed (no interval)
 re-render  relative RMSE of a render of the estimate against a render of the truth over the fitted pixels,
            both at 1024 spp **with the same seed** (common random numbers: the Monte Carlo noise the two share
            cancels, so this measures the model difference, not the renderer's noise)
@@ -190,7 +194,26 @@ def metrics(result, truth, truth_scenes, camera, defaults, spp=1024, seed=4242):
         "E_angle": math.degrees(math.acos(min(1.0, cosang))),
         "rerender": max(rer),
         "beta_err": abs(p.beta - truth.beta) / truth.beta if truth.beta > 0 else math.nan,
+        "E_cover": _cover(p, "illuminant", truth.illuminant),
+        "S_cover": _cover(p, "reflectance", truth.reflectance),
     }
+
+
+def _cover(p, name, truth):
+    """Share of 400–700 nm where the truth (scaled to the estimate by least squares) lies within two half-widths
+    of params.json's 68 % interval (``<name>_interval``); NaN where the interval is a point (a given or assumed
+    spectrum)."""
+    iv = p.extra.get(f"{name}_interval")
+    if not iv:
+        return math.nan
+    wl = np.asarray(iv["wavelengths"], float)
+    vis = (wl >= 400.0) & (wl <= 700.0)
+    lo, hi = np.asarray(iv["lower"], float)[vis], np.asarray(iv["upper"], float)[vis]
+    est, t = getattr(p, name)(wl[vis]), truth(wl[vis])
+    if np.all(hi - lo <= 0):
+        return math.nan
+    t = t * float(t @ est) / max(float(t @ t), 1e-30)
+    return float(np.mean(np.abs(t - est) <= (hi - lo) + 1e-12))
 
 
 def case_captures(case, camera, tmpdir):
@@ -324,7 +347,8 @@ COLUMNS = [("case", None), ("γ err %", "gamma_err"), ("γ err classical %", "ga
            ("S RMSE", "S_rmse"), ("αS err %", "aS_err"),
            ("body ΔE00", "body_de00"), ("body ΔE*ab", "body_de76"), ("β err %", "beta_err"), ("E angle °", "E_angle"),
            ("E smoothed °", "E_smoothed"), ("E white ΔE00", "E_white_de00"), ("re-render %", "rerender"),
-           ("new view+light %", "new_view"), ("new illuminant %", "new_illuminant"), ("camera", "camera"),
+           ("new view+light %", "new_view"), ("new illuminant %", "new_illuminant"),
+           ("E interval cover", "E_cover"), ("S interval cover", "S_cover"), ("camera", "camera"),
            ("determined", "determined"),
            ("refined", "refined"), ("time s", "time_s")]
 
@@ -340,7 +364,8 @@ def fmt(key, v):
         return f"{100 * v:.2f}"
     if key == "time_s":
         return f"{v:.1f}"
-    return f"{v:.3f}" if key not in ("E_angle", "E_smoothed", "body_de00", "body_de76", "E_white_de00") else f"{v:.2f}"
+    return f"{v:.3f}" if key not in ("E_angle", "E_smoothed", "body_de00", "body_de76", "E_white_de00", "E_cover",
+                                     "S_cover") else f"{v:.2f}"
 
 
 def main(argv=None):
