@@ -204,7 +204,7 @@ def _cover(p, name, truth):
     of params.json's 68 % interval (``<name>_interval``); NaN where the interval is a point (a given or assumed
     spectrum)."""
     iv = p.extra.get(f"{name}_interval")
-    if not iv:
+    if not iv or p.extra.get("spectra_source", {}).get(name, "estimated") != "estimated":
         return math.nan
     wl = np.asarray(iv["wavelengths"], float)
     vis = (wl >= 400.0) & (wl <= 700.0)
