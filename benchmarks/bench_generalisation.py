@@ -28,7 +28,10 @@ camera CSV of your own — how well will *your* filter set recover lamps and sur
 Metrics: spectral angle (400–700 nm), angle after σ = 20 nm smoothing, white-point ΔE00; reflectance shape RMSE
 (best scale, 400–700 nm), body-colour ΔE00 under D65 and under A; median and 90th percentile.  Intervals:
 coverage = fraction of 400–700 nm wavelengths where the truth (scaled to the band values) lies within two
-half-widths of the estimate; width = median half-width relative to the estimate.
+half-widths of the estimate; width = median half-width relative to the estimate.  Predicted colour spread (the
+consequence report.md states): the ΔE00 under D65 of each posterior draw of S from the estimate (both best-scaled,
+as the body ΔE00 against the truth is); "within p90" = share of surfaces whose actual ΔE00 D65 is within the 90th
+percentile of that spread (calibrated: about 90 %).
 
 Usage::
 
@@ -234,6 +237,8 @@ def reflectance_case(args):
     cov, width = coverage(truth, v, lo, hi)
     out = {"rmse": sc.shape_rmse(v, S), "d65": sc.body_colour_delta_e00(v, S, d65),
            "a": sc.body_colour_delta_e00(v, S, a), "coverage": cov, "width": width}
+    spread = sc.body_colour_delta_e00(est.samples, v, d65) if est.samples is not None else np.zeros(1)
+    out.update(spread90=float(np.percentile(spread, 90)), in90=bool(out["d65"] <= np.percentile(spread, 90)))
     if np.any(base[VIS] > 0):
         out.update(b_rmse=sc.shape_rmse(base, S), b_d65=sc.body_colour_delta_e00(base, S, d65),
                    b_a=sc.body_colour_delta_e00(base, S, a))
@@ -267,13 +272,14 @@ def print_reflectances(results):
     print("## Reflectances (leave one set out, end to end with the estimated illuminant)\n")
     print("Estimate | minimum-curvature baseline (its own E), median / 90th percentile.\n")
     print("| set | camera | noise | n | RMSE | ΔE00 D65 | ΔE00 A | baseline RMSE | baseline ΔE00 D65 | baseline ΔE00 A "
-          "| coverage (≥ 0.8) | width |")
-    print("|---|---|---|---:|---|---|---|---|---|---|---|---:|")
+          "| coverage (≥ 0.8) | width | predicted ΔE00 D65 spread, p90 (median) | actual within p90 |")
+    print("|---|---|---|---:|---|---|---|---|---|---|---|---:|---:|---:|")
     for (set_name, cam, noise), r in results.items():
         f = lambda k: f"{np.nanpercentile([x[k] for x in r], 50):.3f} / {np.nanpercentile([x[k] for x in r], 90):.3f}"  # noqa: E731
         print(f"| {set_name} | {cam} | {noise:.0%} | {len(r)} | {f('rmse')} | {f('d65')} | {f('a')} | {f('b_rmse')} "
               f"| {f('b_d65')} | {f('b_a')} | {np.median([x['coverage'] for x in r]):.2f} "
-              f"({np.mean([x['coverage'] >= 0.8 for x in r]):.0%}) | {np.median([x['width'] for x in r]):.3f} |")
+              f"({np.mean([x['coverage'] >= 0.8 for x in r]):.0%}) | {np.median([x['width'] for x in r]):.3f} "
+              f"| {np.median([x['spread90'] for x in r]):.2f} | {np.mean([x['in90'] for x in r]):.0%} |")
     print()
 
 
@@ -319,6 +325,10 @@ def print_targets(lamps, refl, cams=DEFAULT_CAMERAS):
     pooled = float(np.mean([x["coverage"] for x in allr]))
     print(f"| intervals: cases with the truth within two half-widths at ≥ 80 % of wavelengths | — "
           f"| {cov:.0%} of cases; {pooled:.0%} of (case, wavelength) pairs | — |")
+    if refl:
+        rr = [x for v in refl.values() for x in v]
+        print(f"| predicted colour spread: surfaces whose ΔE00 D65 is within the 90th percentile of their posterior's "
+              f"| — | {np.mean([x['in90'] for x in rr]):.0%} (calibrated: about 90 %) | — |")
     print()
 
 
