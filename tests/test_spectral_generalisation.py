@@ -18,7 +18,12 @@ Subsets and bounds (noise-free band values, default camera unless stated):
   tools/fit_reflectance_settings.py --stage interval give 84–86 %; 70 % is two binomial standard errors,
   √(0.85·0.15/24) ≈ 0.07, below that), at least 10 points more than the uncalibrated draws (which give about
   50 % on such spectra), with a median relative half-width ≤ 0.1 (about twice the held-in median: not uselessly
-  wide); the estimate itself is identical with the calibration switched off;
+  wide); the estimate itself is identical with the calibration switched off; the body-colour spread report.md
+  states is not overconfident: the actual ΔE00 D65 lies within the draws' 90th percentile for at least 80 % of
+  the cases (nominal 90 %; 80 % is under two binomial standard errors, √(0.9·0.1/24) ≈ 0.06, below it — these 24
+  give 100 %, the benchmark 97 %; draws that drop E's uncertainty and the calibration give 75 % here) and that
+  percentile's median is ≤ 4 ΔE00 (not uselessly wide: about twice the 1.7 of these cases; the benchmark's rows
+  1.3–3.1 noise-free);
 * regression of benchmark numbers (synthetic smooth lamps, 16, seed 3): median angle ≤ 0.5°, 90th percentile
   white ΔE00 ≤ 0.5, and at most one lamp worse than the minimum-curvature baseline's white point by > 0.3;
   on three camera designs nobody tuned on (12 smooth lamps each), median angle ≤ 1° and white 90th ≤ 1 (twice
@@ -184,6 +189,7 @@ def test_reflectance_intervals_are_calibrated_held_in(camera, A):
     ests = [estimate_illuminant(A @ E, camera) for E in lamps]
     cov = {True: [], False: []}
     width = {True: [], False: []}
+    spread = []
     for i, (S, bas) in enumerate(cases):
         E, ill = lamps[i % 2], ests[i % 2]
         b = A @ (E * S)
@@ -200,6 +206,11 @@ def test_reflectance_intervals_are_calibrated_held_in(camera, A):
             c, w = _coverage(S * sc.best_scale(S, v), v, lo, hi)
             cov[cal].append(c >= 0.8)
             width[cal].append(w)
+            if cal:     # the colour spread report.md states: the actual ΔE00 D65 within the draws' 90th percentile
+                p90 = float(np.percentile(sc.body_colour_delta_e00(est.samples, v), 90))
+                spread.append((sc.body_colour_delta_e00(v, S) <= p90, p90))
+    assert np.mean([inside for inside, _ in spread]) >= 0.8
+    assert np.median([p90 for _, p90 in spread]) <= 4.0
     assert np.mean(cov[True]) >= 0.7
     assert np.mean(cov[True]) >= np.mean(cov[False]) + 0.1
     assert np.median(width[True]) <= 0.1
