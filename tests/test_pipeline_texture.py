@@ -139,7 +139,17 @@ def test_estimate_command_textured_end_to_end(tmp_path):
     d = json.loads((out / "params.json").read_text())["diagnostics"]
     assert d["texture_evidence"]["textured"] and d["texture_evidence"]["share_differing"] > 0.03, d
     assert not {"uniform_evidence", "share_of_other_colours", "largest_colour_share"} & set(d)
+    # E's 68 % interval and the spectra's sources (SPEC §3), as for a uniform object
+    raw = json.loads((out / "params.json").read_text())
+    assert raw["spectra_source"] == {"illuminant": "estimated", "reflectance": "estimated"}
+    iv = raw["illuminant_interval"]
+    wl, lo, hi = (np.asarray(iv[k], float) for k in ("wavelengths", "lower", "upper"))
+    vis = (wl >= 400) & (wl <= 700)
+    E = params.illuminant(wl)
+    assert np.all(lo <= hi) and np.all(hi[vis] > lo[vis])
+    assert np.mean((lo[vis] <= E[vis] * 1.0001) & (E[vis] <= hi[vis] * 1.0001)) >= 0.8
     report = (out / "report.md").read_text()
+    assert "Illuminant E(λ): estimated from the highlight; its 68 % interval" in report, report
     assert "Uniform or textured: textured by the evidence:" in report and "uniform by the evidence" not in report
     assert "lies on a blend of body colours" not in report          # a sharp boundary: step 6c is not used
     r = run_cli("render", out / "params.json", "--scene", scene, "--out", tmp_path / "d65.png", "--illuminant",
@@ -613,6 +623,24 @@ def test_report_says_when_gamma_was_refitted_to_the_texels():
     moved = report([0.11286, 0.1170, 0.11819])
     assert "0.11286 rad from the highlight fit" in moved and "0.11819 rad (+4.72 %)" in moved, moved
     assert "refitted" not in report([0.12, 0.12, 0.12]) and "refitted" not in report([0.12])
+
+
+def test_report_says_whether_the_illuminant_was_estimated_given_or_assumed():
+    """report.md of a textured object says where E came from (as the uniform report does)."""
+    from types import SimpleNamespace
+
+    from reflectfit.pipeline.texture_report import _report_md
+
+    def report(source):
+        params = SimpleNamespace(alpha=0.3, beta=2.0, gamma=0.12, n=1.5, stderr={}, determined={}, extra={})
+        d = {"texture_size": [8, 4], "texels_seen": 20, "colour_clusters": 3, "illuminant_family": None,
+             "highlight_pixels": 50, "theta_q_span_deg": 1.0, "blend_interface": None, "illuminant_source": source}
+        result = SimpleNamespace(params=params, diagnostics=d, timings={}, warnings=[], materials=None)
+        return _report_md(result, [0.03], {"median": 0.5, "p95": 1.0}, ["params.json"])
+
+    assert "Illuminant E(λ): estimated from the highlight; its 68 % interval" in report("estimated")
+    assert "Illuminant E(λ): given (--illuminant; only its scale estimated)." in report("given")
+    assert "Illuminant E(λ): assumed (the scene file's point-emitter intensity" in report("assumed")
 
 
 def test_report_says_when_the_highlight_lies_on_a_blend():

@@ -40,7 +40,7 @@ from .binning import bin_image
 __all__ = ["write_outputs", "rerender", "rerender_with_variance", "fit_quality", "fitted_spp_for", "residual_zscores",
            "camera_range_nm", "mark_camera_range",
            "residual_figure", "convergence_figure", "render_noise_loss", "colour_spread", "VARIANCE_PREFIX",
-           "FITTED_SPP", "MIN_FITTED_SPP", "SPREAD_ILLUMINANTS"]
+           "FITTED_SPP", "MIN_FITTED_SPP", "SPREAD_ILLUMINANTS", "ILLUMINANT_SOURCE_WORDS"]
 
 #: Samples per pixel of the re-rendered capture (per bin when the fit ran on b × b bins: the full-resolution
 #: render gets FITTED_SPP / b², at least :data:`MIN_FITTED_SPP`, so the output stage costs about what it costs
@@ -525,6 +525,11 @@ def _light_lines(result, diag):
     return lines + ([""] if lines else [])
 
 
+#: How report.md words ``spectra_source["illuminant"]`` (params.json).
+ILLUMINANT_SOURCE_WORDS = {
+    "given": "given (--illuminant; only its scale estimated)", "estimated": "estimated from the highlight",
+    "assumed": "assumed (the scene file's point-emitter intensity: no highlight and no --illuminant)"}
+
 #: Illuminants under which report.md predicts the spread of the object's colour (colour-science names).
 SPREAD_ILLUMINANTS = (("D65", "CIE D65"), ("A", "CIE A"), ("FL11", "CIE F11"), ("LED-B3", "CIE LED-B3"))
 
@@ -554,9 +559,7 @@ def colour_spread(result):
 def _spectra_md(result):
     src = result.params.extra.get("spectra_source", {})
     ill_src = src.get("illuminant", "estimated")
-    words = {"given": "given (--illuminant; only its scale estimated)", "estimated": "estimated from the highlight",
-             "assumed": "assumed (the scene file's point-emitter intensity: no highlight and no --illuminant)"}
-    lines = ["## Spectra", "", f"- Illuminant E(λ): {words.get(ill_src, ill_src)}.",
+    lines = ["## Spectra", "", f"- Illuminant E(λ): {ILLUMINANT_SOURCE_WORDS.get(ill_src, ill_src)}.",
              "- Reflectance S(λ): estimated from the body reflection"
              + (" under the illuminant's posterior." if ill_src == "estimated" else "."), ""]
     ill = result.illuminant

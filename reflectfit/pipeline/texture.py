@@ -1734,9 +1734,19 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         "model_evaluations": fit.calls,
         "blend_interface": None if blend is None else dict(blend.summary(), used=bool(blend.usable())),
     }
+    # E's 68 % interval (SPEC §3) as the uniform pipeline gives it: the estimate's calibrated posterior draws on the
+    # same luminance scale; a point where E is given or assumed. A texture has no per-texel interval.
+    if illuminant is None and ill is not None and ill.samples is not None:
+        E_lo, E_hi = (b * s_lum for b in ill.interval())
+    else:
+        E_lo = E_hi = E(GRID_NM)
+    extra = {"diagnostics": diagnostics,
+             "illuminant_interval": {"wavelengths": [float(w) for w in GRID_NM], "lower": [float(v) for v in E_lo],
+                                     "upper": [float(v) for v in E_hi]},
+             "spectra_source": {"illuminant": diagnostics["illuminant_source"], "reflectance": "estimated"}}
     params = ModelParams(alpha=float(alpha), beta=float(beta), gamma=float(gamma), n=float(n), reflectance=texture,
                          illuminant=Spectrum(GRID_NM, E(GRID_NM), name="estimated illuminant"), stderr=stderr,
-                         determined=determined, extra={"diagnostics": diagnostics})
+                         determined=determined, extra=extra)
     texel_var = np.full((T, K), np.nan)
     texel_var[has] = vt
     timings["total"] = time.perf_counter() - t_start

@@ -224,7 +224,13 @@ def _report_md(result, quality, de_stats, files):
                      "harmonic blend, docs/textures.md). A body that varies on the highlight's own scale (a mottled "
                      "glaze, stone) is where that model is wrong; a second capture with the light moved measures "
                      "the body under the highlight instead, or give the lamp with --illuminant."]
+    from .report import ILLUMINANT_SOURCE_WORDS
+
+    source = d.get("illuminant_source", "estimated")
     lines += [decision,
+              f"Illuminant E(λ): {ILLUMINANT_SOURCE_WORDS.get(source, source)}"
+              + ("; its 68 % interval is params.json's illuminant_interval." if source == "estimated" else ".")
+              + " Reflectance: the texture, estimated (no per-texel interval).",
               f"Illuminant family: {d.get('illuminant_family')}. Highlight pixels: {d['highlight_pixels']}, "
               f"θQ span {d['theta_q_span_deg']:.1f}°."] + body_note + ["",
               "Re-render relative RMSE (fitted pixels): " + ", ".join(f"{q:.4f}" for q in quality) + ".",
