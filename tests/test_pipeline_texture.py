@@ -131,7 +131,7 @@ def test_estimate_command_textured_end_to_end(tmp_path):
     assert "textured object:" in r.stderr and "texture refinement" in r.stdout, (r.stdout, r.stderr)
     assert "unseen filled by " in r.stdout, r.stdout        # the fill rule's brief words (texture_fill.describe_fill)
     for f in ("params.json", "reflectance.exr", "texture.png", "seen.png", "fitted.exr", "delta_e.png",
-              "render_A.png", "render_FL11.png", "new_view.png", "report.md"):
+              "render_A.png", "render_FL11.png", "new_view.png", "illuminant.png", "report.md"):
         assert (out / f).is_file(), f
     params = read_params(out / "params.json")
     assert params.textured and (params.reflectance.width, params.reflectance.height) == (80, 40)

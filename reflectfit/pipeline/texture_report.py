@@ -23,6 +23,9 @@ DIR/weights.exr, DIR/materials.png (with ``--materials K``, :mod:`.texture_mater
     ``seen``); the materials' spectra and colours (sRGB under D65) above their weight maps. params.json gets a
     ``"materials"`` entry beside ``"reflectance"``: ``{"count": K, "wavelengths": [...], "spectra": [[...], ...],
     "weights": "weights.exr", "srgb_d65": ..., "dominant_share": ..., "residual_delta_e00": ...}``.
+DIR/illuminant.png
+    E(λ) with its 68 % interval (params.json's ``illuminant_interval``) and the wavelengths the camera does not
+    see; labelled as given or assumed when it was not estimated.
 DIR/report.md
 
 Every file is written into a hidden staging folder inside DIR and moved into place when all are complete.
@@ -123,6 +126,30 @@ def _plot_delta_e(path, de):
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=100)
     plt.close(fig)
+
+
+def _plot_illuminant(path, params, camera):
+    """E(λ) on its scene scale, its 68 % interval shaded, the camera-blind wavelengths marked."""
+    from ..spectra import GRID_NM
+    from .report import _figure, mark_camera_range
+
+    source = params.extra.get("spectra_source", {}).get("illuminant", "estimated")
+    fig = _figure(5.6, 3.6)
+    ax = fig.subplots()
+    iv = params.extra.get("illuminant_interval")
+    if iv and source == "estimated":
+        ax.fill_between(iv["wavelengths"], iv["lower"], iv["upper"], color="C1", alpha=0.25, lw=0,
+                        label="68 % posterior interval")
+    label = {"estimated": "estimated", "given": "given (--illuminant)",
+             "assumed": "ASSUMED (scene file's intensity):\nno highlight, not estimated"}.get(source, source)
+    ax.plot(GRID_NM, params.illuminant(GRID_NM), "-" if source == "estimated" else ":",
+            color="C0" if source == "estimated" else "0.4", label=label)
+    mark_camera_range(ax, camera)
+    ax.set(xlabel="wavelength (nm)", ylabel="E(λ) (scene units)", title="illuminant (radiant intensity)")
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
 
 
 def _plot_materials(path, materials):
@@ -322,6 +349,8 @@ def write_texture_outputs(result, captures, scenes, camera, out_dir):
             files.append(f"render_{name}.png")
         _xyz_png(stage / "new_view.png", params, scene_path, new_view=True)
         files.append("new_view.png")
+        _plot_illuminant(stage / "illuminant.png", params, camera)
+        files.append("illuminant.png")
         de_cat = np.concatenate(de_all)
         de_stats = {"median": float(np.median(de_cat)), "p95": float(np.percentile(de_cat, 95))}
         diag = dict(params.extra.get("diagnostics", {}))
