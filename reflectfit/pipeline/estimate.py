@@ -722,7 +722,7 @@ def _classical(values, *, weights, camera, loaded, names, gamma0, n0, lum_ref, i
                   "n": bool(fit.determined["n"])}
     S_lo, S_hi = refl.interval()
     if e_samples is not None:
-        E_lo, E_hi = np.percentile(e_samples, 16.0, axis=0), np.percentile(e_samples, 84.0, axis=0)
+        E_lo, E_hi = (b * s for b in ill.interval())
     else:
         E_lo = E_hi = E(GRID_NM)
     wl = [float(w) for w in GRID_NM]

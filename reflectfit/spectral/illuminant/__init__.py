@@ -106,8 +106,14 @@ class IlluminantEstimate:
     sigma: np.ndarray = None
 
     def interval(self, level=0.68):
-        """Central ``level`` posterior interval of E(λ): (lower, upper), arrays of shape (W,)."""
-        return posterior_interval(self.samples, self.spectrum(GRID_NM), level)
+        """Central ``level`` posterior interval of E(λ): (lower, upper), arrays of shape (W,).
+
+        The draws' central interval, widened where needed to contain the estimate itself: the estimate is the
+        exact posterior's model average, the draws the calibrated (tempered) one's, which can leave it outside
+        where one candidate dominates the posterior."""
+        E = self.spectrum(GRID_NM)
+        lo, hi = posterior_interval(self.samples, E, level)
+        return np.minimum(lo, E), np.maximum(hi, E)
 
 
 def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TEST_SPECTRA,
