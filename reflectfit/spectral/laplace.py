@@ -50,10 +50,10 @@ class LaplaceFit:
     log_evidence: float
     chi2: np.ndarray
 
-    def samples(self, n, rng, lower=None, upper=None):
-        """``n`` draws of ``u`` from N(u*, H⁻¹), clipped to the bounds; array of shape (n, P)."""
+    def samples(self, n, rng, lower=None, upper=None, inflation=1.0):
+        """``n`` draws of ``u`` from N(u*, inflation² · H⁻¹), clipped to the bounds; array of shape (n, P)."""
         L = np.linalg.cholesky(self.cov + 1e-12 * np.eye(self.u.size))
-        draws = self.u + rng.standard_normal((n, self.u.size)) @ L.T
+        draws = self.u + float(inflation) * (rng.standard_normal((n, self.u.size)) @ L.T)
         if lower is not None:
             draws = np.clip(draws, lower, upper)
         return draws

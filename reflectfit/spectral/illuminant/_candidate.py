@@ -112,8 +112,7 @@ class CandidateFit:
         p = len(c.lower)
         lo = np.concatenate([[-np.inf], c.lower, np.full(c.correction.shape[1], -np.inf)])
         hi = np.concatenate([[np.inf], c.upper, np.full(c.correction.shape[1], np.inf)])
-        U = self.laplace.samples(n, rng)
-        U = np.clip(self.laplace.u + float(inflation) * (U - self.laplace.u), lo, hi)
+        U = self.laplace.samples(n, rng, lo, hi, inflation=inflation)
         return np.array([_spectrum(c, u, p) for u in U])
 
 
