@@ -128,6 +128,16 @@ def mark_camera_range(ax, camera, *, label=True):
     ax.set_xlim(GRID_NM[0], GRID_NM[-1])
 
 
+#: Legend of an illuminant taken from the scene file (no highlight, no --illuminant), drawn dotted in grey.
+ASSUMED_ILLUMINANT_LABEL = "ASSUMED (scene file's intensity):\nno highlight, not estimated"
+
+
+def draw_interval(ax, interval):
+    """Shade a 68 % interval of params.json (``{"wavelengths", "lower", "upper"}``) on a wavelength axis."""
+    ax.fill_between(interval["wavelengths"], interval["lower"], interval["upper"], color="C1", alpha=0.25, lw=0,
+                    label="68 % posterior interval")
+
+
 def _plot_spectra(path, result):
     fig = _figure(8.8, 3.8)
     ax1, ax2 = fig.subplots(1, 2)
@@ -136,15 +146,13 @@ def _plot_spectra(path, result):
     for ax, key in ((ax1, "reflectance_interval"), (ax2, "illuminant_interval")):
         iv = result.params.extra.get(key)
         if iv and not (assumed_E and ax is ax2):
-            ax.fill_between(iv["wavelengths"], iv["lower"], iv["upper"], color="C1", alpha=0.25, lw=0,
-                            label="68 % posterior interval")
+            draw_interval(ax, iv)
     for p, style, label in ((result.classical, "--", "classical"), (result.params, "-", "final")):
         ax1.plot(GRID_NM, p.reflectance(GRID_NM), style, label=label)
         if not assumed_E:
             ax2.plot(GRID_NM, p.illuminant(GRID_NM), style, label=label)
     if assumed_E:
-        ax2.plot(GRID_NM, result.params.illuminant(GRID_NM), ":", color="0.4",
-                 label="ASSUMED (scene file's intensity):\nno highlight, not estimated")
+        ax2.plot(GRID_NM, result.params.illuminant(GRID_NM), ":", color="0.4", label=ASSUMED_ILLUMINANT_LABEL)
     for ax in (ax1, ax2):
         mark_camera_range(ax, result.camera)
     ax1.set(xlabel="wavelength (nm)", ylabel="S(λ)", title="body reflectance", ylim=(0, 1.05))

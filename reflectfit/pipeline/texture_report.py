@@ -131,17 +131,16 @@ def _plot_delta_e(path, de):
 def _plot_illuminant(path, params, camera):
     """E(λ) on its scene scale, its 68 % interval shaded, the camera-blind wavelengths marked."""
     from ..spectra import GRID_NM
-    from .report import _figure, mark_camera_range
+    from .report import ASSUMED_ILLUMINANT_LABEL, _figure, draw_interval, mark_camera_range
 
     source = params.extra.get("spectra_source", {}).get("illuminant", "estimated")
     fig = _figure(5.6, 3.6)
     ax = fig.subplots()
     iv = params.extra.get("illuminant_interval")
     if iv and source == "estimated":
-        ax.fill_between(iv["wavelengths"], iv["lower"], iv["upper"], color="C1", alpha=0.25, lw=0,
-                        label="68 % posterior interval")
+        draw_interval(ax, iv)
     label = {"estimated": "estimated", "given": "given (--illuminant)",
-             "assumed": "ASSUMED (scene file's intensity):\nno highlight, not estimated"}.get(source, source)
+             "assumed": ASSUMED_ILLUMINANT_LABEL}.get(source, source)
     ax.plot(GRID_NM, params.illuminant(GRID_NM), "-" if source == "estimated" else ":",
             color="C0" if source == "estimated" else "0.4", label=label)
     mark_camera_range(ax, camera)
