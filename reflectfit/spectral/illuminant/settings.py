@@ -75,7 +75,8 @@ FAMILY_LOG_PRIOR = {}
 #: half-width among those with ≥ 80 % of each kind's lamps at coverage ≥ 0.8 (benchmarks/RESULTS_generalisation.md,
 #: "Settings: illuminant interval calibration").  (1, 1) is the uncalibrated Laplace posterior.  On 140 held-in
 #: measured lamps (each with every candidate within 3° left out), 70 smooth lamps and 70 LEDs, the two shipped
-#: cameras alternating, the measured lamps covered went 56 % → 80 % noise-free and 70 % → 80 % at 2 % noise
-#: (smooth 91 → 100 %, LEDs 93 → 97 %), the median relative half-width 0.058 → 0.100.
+#: cameras alternating, the measured lamps covered went 58 % → 81 % noise-free and 73 % → 82 % at 2 % noise
+#: (smooth 91 → 100 %, LEDs 93 → 97 %), the median relative half-width 0.061 → 0.101 (the interval containing the
+#: estimate, :meth:`IlluminantEstimate.interval`).
 INTERVAL_TEMPERATURE = 0.2
 INTERVAL_INFLATION = 1.25
