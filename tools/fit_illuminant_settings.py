@@ -75,12 +75,13 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--lamps", type=int, default=20, help="measured held-in lamps (and half as many of each "
                     "synthetic kind)")
-    ap.add_argument("--stage", choices=("gp", "family", "correction", "scales", "interval"), default="gp",
+    ap.add_argument("--stage", choices=("gp", "family", "correction", "scales", "interval", "envelope"), default="gp",
                     help="gp: the smooth candidate's and the correction's settings (default); family: the families' "
                     "prior log-weights (settings.FAMILY_LOG_PRIOR), the GP settings as shipped; correction: the "
                     "correction's amplitude and length scale on a grid, criterion and guard as the family stage's; "
                     "scales: the correction amplitude's hyperprior (settings.CORRECTION_SCALES); interval: the "
-                    "calibration of the posterior draws (settings.INTERVAL_TEMPERATURE, INTERVAL_INFLATION)")
+                    "calibration of the posterior draws (settings.INTERVAL_TEMPERATURE, INTERVAL_INFLATION); envelope: the "
+                    "short-wavelength envelope variant (settings.ENVELOPE_FAMILIES, ENVELOPE_EDGE_NM)")
     ap.add_argument("--daylights", type=int, default=0, help="also CIE daylights of random CCT (4000–10000 K) among "
                     "the held-in lamps")
     ap.add_argument("--guard", type=float, default=None, help="family stage: criterion the mean over lamp kinds, "
@@ -106,6 +107,8 @@ def main():
         return family_stage(lamps, cams, guard=args.guard, new_families=tuple(args.new_family))
     if args.stage == "scales":
         return scales_stage(lamps, cams, guard=args.guard, workers=args.workers)
+    if args.stage == "envelope":
+        return envelope_stage(lamps, cams, guard=args.guard, workers=args.workers)
     if args.stage == "correction":
         return correction_stage(lamps, cams, guard=args.guard, workers=args.workers)
 
@@ -147,7 +150,7 @@ def _all_fits(lamps, cams):
         measured = measured_candidates(exclude, near_duplicate_deg=3.0) if is_measured else measured_candidates()
         s = A @ e
         sigma = band_sigma(s, None)
-        cands = _candidate.correction_variants([c for m in ILLUMINANT_METHODS.values()
+        cands = _candidate.candidate_variants([c for m in ILLUMINANT_METHODS.values()
                                                 for c in m(A, s, sigma, measured=measured)])
         fits = [fit_candidate(c, A, s, sigma) for c in cands]
         out.append((e, [f.candidate.family for f in fits], np.array([f.log_evidence for f in fits]),
@@ -244,6 +247,12 @@ def _one_lamp(task):
     if scaled:
         settings.CORRECTION_SCALES, settings.CORRECTION_SCALED_FAMILIES = scaled
     _candidate.gp_basis.cache_clear()
+    return _errors((name, e, is_measured), cam)
+
+
+def _errors(lamp, cam):
+    """White ΔE00, smoothed and plain angle of one held-in lamp's estimate under the current settings."""
+    name, e, is_measured = lamp
     A = sc.band_matrix(cam)
     if is_measured:     # itself and every candidate within 3° left out, as the benchmark does
         exclude = tuple(k for k, v in measured_candidates().items() if sc.spectral_angle_deg(v, e) < 3.0)
@@ -304,6 +313,51 @@ def scales_stage(lamps, cams, guard=None, workers=1):
         best = options[0]
     print(f"\nchosen: CORRECTION_SCALES = {best[0]}, CORRECTION_SCALED_FAMILIES = {best[1]} "
           f"(criterion {results[best][0]:.3f}; single amplitude {crit0:.3f})")
+
+
+#: ``--stage envelope``'s options: (families given an envelope variant, the edge's prior (mean, sd, lower, upper;
+#: nm)); the first, no envelope, is the start.
+ENVELOPE_OPTIONS = (((), None), (("planck",), (395.0, 20.0, 340.0, 460.0)),
+                    (("planck",), (380.0, 30.0, 330.0, 460.0)), (("planck",), (410.0, 15.0, 360.0, 460.0)),
+                    (("planck", "daylight"), (395.0, 20.0, 340.0, 460.0)))
+
+
+def _envelope_lamp(task):
+    lamp, cam, (fams, edge) = task
+    settings.ENVELOPE_FAMILIES = fams
+    if edge is not None:
+        settings.ENVELOPE_EDGE_NM = edge
+    return _errors(lamp, cam)
+
+
+def envelope_stage(lamps, cams, guard=None, workers=1):
+    """The envelope variant (``settings.ENVELOPE_FAMILIES``, ``settings.ENVELOPE_EDGE_NM``; the width's prior as
+    shipped) against none, criterion and guard as the scales stage's; an option replaces the start only if it
+    lowers the criterion by ≥ 1 %.  The median angles are shown beside it (not part of the criterion)."""
+    kinds = np.array([_kind(n, m) for n, _, m in lamps])
+    pmap = _pool_map(workers)
+    print("\n| families | edge prior nm (mean, sd) | criterion | "
+          + " | ".join(f"{k} mean / 90th" for k in sorted(set(kinds)))
+          + " | median / 90th angle ° per kind |")
+    print("|---|---|---:|" + "---|" * len(set(kinds)) + "---|")
+    results = {}
+    for fams, edge in ENVELOPE_OPTIONS:
+        rows = np.array(pmap(_envelope_lamp, [(lamp, cams[i % len(cams)][0], (fams, edge))
+                                              for i, lamp in enumerate(lamps)]))
+        crit, per = _kind_table(rows, kinds)
+        results[(fams, edge)] = (crit, per)
+        angles = "; ".join(f"{k} {np.median(rows[kinds == k, 2]):.2f} / {np.percentile(rows[kinds == k, 2], 90):.2f}"
+                           for k in sorted(set(kinds)))
+        print(f"| {', '.join(fams) or '—'} | {'—' if edge is None else f'{edge[0]:g}, {edge[1]:g}'} | {crit:.3f} | "
+              + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in per.values()) + f" | {angles} |", flush=True)
+    start = ENVELOPE_OPTIONS[0]
+    crit0, per0 = results[start]
+    ok = {o: r for o, r in results.items() if _passes(r[1], per0, guard)}
+    best = min(ok, key=lambda o: ok[o][0])
+    if ok[best][0] > 0.99 * crit0:
+        best = start
+    print(f"\nchosen: ENVELOPE_FAMILIES = {best[0]}, ENVELOPE_EDGE_NM = {best[1]} "
+          f"(criterion {results[best][0]:.3f}; no envelope {crit0:.3f})")
 
 
 def correction_stage(lamps, cams, guard=None, workers=1):

@@ -174,9 +174,9 @@ def _fit_candidates(band_values, camera, noise, exclude, methods, near_duplicate
     sigma = band_sigma(s, noise)
     A = band_matrix(camera)
     measured = measured_candidates(tuple(exclude), near_duplicate_deg=near_duplicate_deg)
-    from ._candidate import correction_variants, fit_candidate
+    from ._candidate import candidate_variants, fit_candidate
 
-    cands = correction_variants([c for m in methods for c in ILLUMINANT_METHODS[m](A, s, sigma, measured=measured)])
+    cands = candidate_variants([c for m in methods for c in ILLUMINANT_METHODS[m](A, s, sigma, measured=measured)])
 
     fits = [fit_candidate(c, A, s, sigma) for c in cands]
     for f in fits:

@@ -23,7 +23,8 @@ import numpy as np
 from ...spectra import GRID_NM
 from ..laplace import laplace_fit
 
-__all__ = ["Candidate", "CandidateFit", "gp_basis", "fit_candidate", "correction_variants"]
+__all__ = ["Candidate", "CandidateFit", "gp_basis", "fit_candidate", "correction_variants", "envelope_variants",
+           "envelope_transmission", "candidate_variants"]
 
 
 @lru_cache(maxsize=32)
@@ -140,6 +141,61 @@ def correction_variants(cands):
             out.append(replace(c, label=label, correction=c.correction * f,
                                log_prior=c.log_prior - np.log(len(scales))))
     return out
+
+
+def envelope_transmission(edge_nm, width_nm):
+    """A short-wavelength cut-off on :data:`GRID_NM`: the logistic ``1 / (1 + exp(−(λ − λ_c) / w))``.
+
+    The transmission of a lamp's envelope or of a UV-blocking filter (a halogen capsule's UV-stop quartz, a
+    glass bulb, window glass in front of daylight), which falls from 1 to 0 around ``λ_c`` over a few ``w``."""
+    return 1.0 / (1.0 + np.exp(-(GRID_NM - float(edge_nm)) / max(float(width_nm), 1e-3)))
+
+
+def envelope_variants(cands):
+    """The candidates of the families in :data:`.settings.ENVELOPE_FAMILIES` with and without an envelope.
+
+    Each such candidate is kept, and a copy is added whose shape is multiplied by
+    :func:`envelope_transmission` with two more standardised parameters: the edge
+    ``λ_c = μ_c + σ_c x`` (nm) and the width ``w = w₀ exp(σ_w x')`` (nm), priors N(0, 1) on x, x'
+    (:data:`.settings.ENVELOPE_EDGE_NM`, :data:`.settings.ENVELOPE_WIDTH_NM`); each of the two has prior weight
+    ``log_prior − ln 2``, so that the family's evidence is the sum over the two.  Others are returned as they
+    are; with ``ENVELOPE_FAMILIES`` empty the candidates are unchanged."""
+    from dataclasses import replace
+
+    from . import settings
+
+    fams = tuple(settings.ENVELOPE_FAMILIES)
+    if not fams:
+        return list(cands)
+    mu_c, sd_c, lo_c, hi_c = settings.ENVELOPE_EDGE_NM
+    w0, sd_w, lo_w, hi_w = settings.ENVELOPE_WIDTH_NM
+    out = []
+    for c in cands:
+        if c.family not in fams:
+            out.append(c)
+            continue
+        p = len(c.lower)
+
+        def shape(x, c=c, p=p):
+            return c.shape(x[:p]) * envelope_transmission(mu_c + sd_c * x[p], w0 * np.exp(sd_w * x[p + 1]))
+
+        def describe(x, c=c, p=p):
+            return dict(c.describe(x[:p]), envelope_edge_nm=float(mu_c + sd_c * x[p]),
+                        envelope_width_nm=float(w0 * np.exp(sd_w * x[p + 1])))
+
+        extra_lo = np.array([(lo_c - mu_c) / sd_c, np.log(lo_w / w0) / sd_w])
+        extra_hi = np.array([(hi_c - mu_c) / sd_c, np.log(hi_w / w0) / sd_w])
+        out.append(replace(c, log_prior=c.log_prior - np.log(2.0)))
+        out.append(replace(c, label=f"{c.label} × envelope", shape=shape, describe=describe,
+                           x0=[np.concatenate([np.asarray(x0, float), [0.0, 0.0]]) for x0 in (c.x0 or [np.zeros(0)])],
+                           lower=np.concatenate([c.lower, extra_lo]), upper=np.concatenate([c.upper, extra_hi]),
+                           log_prior=c.log_prior - np.log(2.0)))
+    return out
+
+
+def candidate_variants(cands):
+    """Every candidate variant that is fitted: :func:`envelope_variants`, then :func:`correction_variants`."""
+    return correction_variants(envelope_variants(cands))
 
 
 def _spectrum(c, u, p):
