@@ -289,7 +289,8 @@ def scales_stage(lamps, cams, guard=None, workers=1):
     guard as the family stage's; an option replaces the start only if it lowers the criterion by ≥ 1 %."""
     kinds = np.array([_kind(n, m) for n, _, m in lamps])
     options = [((1.0,), ())]
-    options += [(sc_, fam) for fam in (("planck", "daylight", "led"), ("planck", "daylight"))
+    options += [(sc_, fam) for fam in (("planck", "daylight", "led"), ("planck", "daylight"),
+                                       ("planck", "daylight", "library"), ("planck", "daylight", "library", "mixture"))
                 for sc_ in ((0.25, 1.0), (0.5, 1.0), (0.25, 0.5, 1.0))]
     pmap = _pool_map(workers)
     ca, cl = settings.CORRECTION_AMPLITUDE, settings.CORRECTION_LENGTH_NM

@@ -157,8 +157,9 @@ def envelope_variants(cands):
     Each such candidate is kept, and a copy is added whose shape is multiplied by
     :func:`envelope_transmission` with two more standardised parameters: the edge
     ``λ_c = μ_c + σ_c x`` (nm) and the width ``w = w₀ exp(σ_w x')`` (nm), priors N(0, 1) on x, x'
-    (:data:`.settings.ENVELOPE_EDGE_NM`, :data:`.settings.ENVELOPE_WIDTH_NM`); each of the two has prior weight
-    ``log_prior − ln 2``, so that the family's evidence is the sum over the two.  Others are returned as they
+    (:data:`.settings.ENVELOPE_EDGE_NM`, :data:`.settings.ENVELOPE_WIDTH_NM`); the copy has prior probability
+    :data:`.settings.ENVELOPE_PRIOR` and the original the rest, so that the family's evidence is the sum over the
+    two.  Others are returned as they
     are; with ``ENVELOPE_FAMILIES`` empty the candidates are unchanged."""
     from dataclasses import replace
 
@@ -185,11 +186,11 @@ def envelope_variants(cands):
 
         extra_lo = np.array([(lo_c - mu_c) / sd_c, np.log(lo_w / w0) / sd_w])
         extra_hi = np.array([(hi_c - mu_c) / sd_c, np.log(hi_w / w0) / sd_w])
-        out.append(replace(c, log_prior=c.log_prior - np.log(2.0)))
+        out.append(replace(c, log_prior=c.log_prior + np.log1p(-settings.ENVELOPE_PRIOR)))
         out.append(replace(c, label=f"{c.label} × envelope", shape=shape, describe=describe,
                            x0=[np.concatenate([np.asarray(x0, float), [0.0, 0.0]]) for x0 in (c.x0 or [np.zeros(0)])],
                            lower=np.concatenate([c.lower, extra_lo]), upper=np.concatenate([c.upper, extra_hi]),
-                           log_prior=c.log_prior - np.log(2.0)))
+                           log_prior=c.log_prior + np.log(settings.ENVELOPE_PRIOR)))
     return out
 
 

@@ -11,7 +11,7 @@ cameras, over a grid).  Its output is recorded in ``benchmarks/RESULTS_generalis
 __all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "CORRECTION_AMPLITUDE", "CORRECTION_LENGTH_NM",
            "CORRECTION_SCALES", "CORRECTION_SCALED_FAMILIES", "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM",
            "PHOSPHOR_COMPONENTS", "FAMILY_LOG_PRIOR", "INTERVAL_TEMPERATURE", "INTERVAL_INFLATION", "ENVELOPE_FAMILIES",
-           "ENVELOPE_EDGE_NM", "ENVELOPE_WIDTH_NM"]
+           "ENVELOPE_EDGE_NM", "ENVELOPE_WIDTH_NM", "ENVELOPE_PRIOR"]
 
 #: Gaussian-process prior of the ``smooth`` candidate on ln E(λ): amplitude (natural-log units) and
 #: squared-exponential length scale (nm).
@@ -84,7 +84,8 @@ INTERVAL_INFLATION = 1.25
 
 #: An envelope's short-wavelength cut-off (:func:`._candidate.envelope_variants`): the families whose candidates
 #: are fitted with and without a logistic edge, the edge's prior (mean, sd, lower, upper bound; nm) and the width's
-#: (median w₀ nm, sd of ln w, lower, upper bound; nm).
-ENVELOPE_FAMILIES = ("planck",)
+#: (median w₀ nm, sd of ln w, lower, upper bound; nm), and the prior probability of the variant with the edge.
+ENVELOPE_FAMILIES = ()
 ENVELOPE_EDGE_NM = (395.0, 20.0, 340.0, 460.0)
 ENVELOPE_WIDTH_NM = (12.0, 0.5, 3.0, 40.0)
+ENVELOPE_PRIOR = 0.5
