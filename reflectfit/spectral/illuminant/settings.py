@@ -30,14 +30,17 @@ CORRECTION_LENGTH_NM = 60.0
 #: A hyperprior on the correction's amplitude, marginalised by summation: every candidate of the families in
 #: ``CORRECTION_SCALED_FAMILIES`` is fitted once per factor in ``CORRECTION_SCALES`` (its correction's amplitude
 #: ``CORRECTION_AMPLITUDE`` times that factor), each variant with prior weight 1 / (number of factors), so that a
-#: lamp its family describes exactly is not charged for the broad correction a filtered or aged one needs.
-#: Chosen by the guarded held-in search (``tools/fit_illuminant_settings.py --stage scales --guard 0.05``; scales
-#: (0.25, 1), (0.5, 1), (0.25, 0.5, 1) × families planck+daylight(+led)): (0.25, 1) for planck and daylight,
-#: criterion 0.694 → 0.633 (daylight mean white ΔE00 0.174 → 0.005, smooth 0.080 → 0.074, measured 1.401 →
-#: 1.352, LED 1.119 → 1.102; every kind's 90th within 5 %); with led as well the LEDs' 90th rose 2.667 → 2.819,
-#: refused (benchmarks/RESULTS_generalisation.md).
-CORRECTION_SCALES = (0.25, 1.0)
-CORRECTION_SCALED_FAMILIES = ("planck", "daylight")
+#: lamp its family (or a measured spectrum) describes exactly is not charged for the broad correction a filtered or
+#: aged one needs.  Chosen by the guarded held-in search (``tools/fit_illuminant_settings.py --stage scales
+#: --lamps 140 --daylights 20 --guard 0.05``; scales (0.25, 1), (0.5, 1), (0.25, 0.5, 1) × families
+#: planck+daylight, +led, +library, +library+mixture): (0.25, 0.5, 1) for planck, daylight, library and mixture,
+#: criterion 0.825 (one amplitude) → 0.726, against 0.775 for the earlier (0.25, 1) on planck and daylight only
+#: (measured mean white ΔE00 1.940 → 1.804, 90th 5.659 → 5.264; LED 1.091 → 1.027, 90th 2.331 → 2.221; smooth
+#: 0.065 → 0.063; daylight 0.004 → 0.010).  The earlier search (60 lamps + 20 daylights, library not among the
+#: options) had chosen (0.25, 1) for planck and daylight; with led as well the LEDs' 90th rose, refused
+#: (benchmarks/RESULTS_generalisation.md).
+CORRECTION_SCALES = (0.25, 0.5, 1.0)
+CORRECTION_SCALED_FAMILIES = ("planck", "daylight", "library", "mixture")
 
 #: Measured spectra given a full (Laplace) fit: the best ``LIBRARY_TOP`` by their scale-only χ²; pairwise
 #: mixtures are formed among the best ``MIXTURE_TOP`` of the same lamp technology.  The others' evidence is
