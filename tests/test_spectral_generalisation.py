@@ -263,3 +263,57 @@ def test_other_camera_measured_lamp_left_out(A):
     b = minimum_curvature(A2, s)
     assert sc.white_point_delta_e00(est.spectrum.values, E) <= sc.white_point_delta_e00(b, E) + 0.3
     assert sc.smoothed_angle_deg(est.spectrum.values, E) <= 3.0
+
+
+def test_measured_candidates_get_the_small_correction_too(camera, A, monkeypatch):
+    """The correction's amplitude hyperprior covers the measured and mixture candidates
+    (settings.CORRECTION_SCALED_FAMILIES, chosen by the held-in scales stage): on every 20th held-in measured lamp
+    (sorted names, offset 7; the defaults' candidates, so no test spectrum), each with every candidate within 3°
+    left out, the mean white-point ΔE00 is lower than with the setting before (the hyperprior (0.25, 1) on the
+    Planckian and daylight candidates only): measured 1.458 → 1.350 on these 18 lamps (−7.4 %; 5 better by > 0.1,
+    3 worse), the stage's 140 held-in measured lamps 1.940 → 1.804 (−7.0 %).  Bound: at least 3 % lower — under
+    half the measured gain, a margin for the scatter of a mean over 18 lamps dominated by two of them."""
+    from reflectfit.spectral.illuminant import settings
+    from reflectfit.spectral.illuminant.library import measured_candidates
+
+    allm = measured_candidates()
+    names = sorted(allm)[7::20]
+
+    def mean_white():
+        out = []
+        for name in names:
+            E = allm[name]
+            exclude = tuple(k for k, v in allm.items() if sc.spectral_angle_deg(v, E) < 3.0)
+            est = estimate_illuminant(A @ E, camera, exclude=exclude, near_duplicate_deg=3.0, n_samples=0)
+            out.append(sc.white_point_delta_e00(est.spectrum.values, E))
+        return float(np.mean(out))
+
+    assert set(settings.CORRECTION_SCALED_FAMILIES) >= {"library", "mixture"}
+    shipped = mean_white()
+    monkeypatch.setattr(settings, "CORRECTION_SCALED_FAMILIES", ("planck", "daylight"))
+    monkeypatch.setattr(settings, "CORRECTION_SCALES", (0.25, 1.0))
+    before = mean_white()
+    assert shipped <= 0.97 * before, (shipped, before)
+
+
+def test_envelope_variant_recovers_a_uv_cut_planckian(camera, A, monkeypatch):
+    """The envelope variant (settings.ENVELOPE_FAMILIES; not applied by default: the held-in stage refused it) works
+    when switched on: a 2900 K Planckian behind a logistic cut-off at 405 nm, width 11 nm (a halogen capsule's
+    UV-stop, as measured halogens show), noise-free.  With the variant the estimate is within 0.3° of the truth
+    (measured 0.12°) and the variant takes most of the posterior (measured 0.95) with its edge within 10 nm of 405
+    (measured 403.9 nm); without it the Planckian's correction cannot follow the edge (measured 1.1°).  Bounds:
+    0.3° (the smooth-lamp target of 0.5° with a margin below it) and an improvement by at least a factor 2."""
+    from reflectfit.spectral.illuminant import settings
+    from reflectfit.spectral.illuminant._candidate import envelope_transmission
+
+    E = planck_spectrum(2900.0) * envelope_transmission(405.0, 11.0)
+    s = A @ E
+    plain = estimate_illuminant(s, camera, methods=("planck",), n_samples=0)
+    monkeypatch.setattr(settings, "ENVELOPE_FAMILIES", ("planck",))
+    est = estimate_illuminant(s, camera, methods=("planck",), n_samples=0)
+    a_env = sc.spectral_angle_deg(est.spectrum.values, E)
+    a_plain = sc.spectral_angle_deg(plain.spectrum.values, E)
+    assert a_env <= 0.3 and a_env <= 0.5 * a_plain, (a_env, a_plain)
+    assert "envelope" in est.parameters["label"]
+    assert abs(est.parameters["envelope_edge_nm"] - 405.0) <= 10.0
+    assert sum(p for n, p in est.posterior if "envelope" in n) >= 0.5

@@ -14,9 +14,10 @@ points worse (median ΔE00 0.90 against 0.44) — recorded in benchmarks/RESULTS
 ``--stage family`` searches the families' prior log-weights (``--new-family F`` starts a registered family
 absent, so that adding it is a change the search must accept); ``--stage correction`` searches the correction's
 amplitude and length scale, ``--stage scales`` the hyperprior on its amplitude; with ``--guard`` they compare
-lamp kinds (see their docstrings).  ``--stage interval`` calibrates the posterior draws (not the estimate).
+lamp kinds (see their docstrings).  ``--stage interval`` calibrates the posterior draws (not the estimate);
+``--stage envelope`` compares the Planckian (and daylight) candidates' short-wavelength envelope variant with none.
 
-Usage: ``PYTHONPATH=. python tools/fit_illuminant_settings.py [--lamps N] [--stage gp|family|correction|scales|interval]``
+Usage: ``PYTHONPATH=. python tools/fit_illuminant_settings.py [--lamps N] [--stage gp|family|correction|scales|interval|envelope]``
 """
 
 import argparse

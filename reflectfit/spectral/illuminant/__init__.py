@@ -25,8 +25,8 @@ Methods (the registry :data:`ILLUMINANT_METHODS`, one module each, in the manner
 
 Every parametric and measured candidate carries a small smooth multiplicative correction (a Gaussian process
 on ln E, :mod:`._candidate`), so that every candidate can reproduce the band values; the evidence weighs how
-much prior mass each needs to (for the Planckian and daylight candidates the correction's amplitude is summed
-over a two-point hyperprior, :func:`._candidate.correction_variants`); every setting (:mod:`.settings`) was chosen by cross-validation on held-in data
+much prior mass each needs to (for the Planckian, daylight, measured and mixture candidates the correction's
+amplitude is summed over a three-point hyperprior, :func:`._candidate.correction_variants`); every setting (:mod:`.settings`) was chosen by cross-validation on held-in data
 only, and the families' prior weights (:data:`.settings.FAMILY_LOG_PRIOR`) are 0 because no weight passed it.
 
 The returned estimate reproduces the band values within their noise, or says it does not

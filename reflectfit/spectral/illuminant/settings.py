@@ -86,8 +86,17 @@ INTERVAL_TEMPERATURE = 0.2
 INTERVAL_INFLATION = 1.25
 
 #: An envelope's short-wavelength cut-off (:func:`._candidate.envelope_variants`): the families whose candidates
-#: are fitted with and without a logistic edge, the edge's prior (mean, sd, lower, upper bound; nm) and the width's
+#: are fitted with and without a logistic edge, the edge's prior (mean, sd, lower, upper bound; nm), the width's
 #: (median w₀ nm, sd of ln w, lower, upper bound; nm), and the prior probability of the variant with the edge.
+#: Many measured incandescent and halogen lamps fall to 0.2–0.6 of their best Planckian below 400–410 nm (UV-stop
+#: quartz, glass, the instrument), which the 60 nm correction cannot follow.  **Not applied**: ``--stage envelope
+#: --lamps 140 --guard 0.05`` (with the correction hyperprior of then, (0.25, 1) on planck and daylight) refused
+#: every option — none: criterion 1.032, smooth synthetic mean / 90th white ΔE00 0.065 / 0.135; planck with the
+#: edge prior N(395, 20) nm: 1.041, 0.095 / 0.219; N(380, 30): 1.037, 0.083 / 0.189; N(410, 15): 1.040, 0.089 /
+#: 0.199; planck and daylight: 1.048, 0.111 / 0.289 — the synthetic smooth lamps (Planckians behind broad filters)
+#: take the edge for a filter's blue slope; the held-in measured lamps include one smooth lamp.  A prior
+#: probability of 0.2 / 0.1 / 0.05 instead of 0.5 (a probe, not in the stage) still raises their 90th to 0.164 /
+#: 0.144 / 0.143, over the guard's 0.142 (benchmarks/RESULTS_generalisation.md).
 ENVELOPE_FAMILIES = ()
 ENVELOPE_EDGE_NM = (395.0, 20.0, 340.0, 460.0)
 ENVELOPE_WIDTH_NM = (12.0, 0.5, 3.0, 40.0)
