@@ -43,14 +43,20 @@ def _truth(name):
 
 
 SMOOTH = ["A", "D50", "D65", "D75"]
-LEDS_MET = ["LED-B4", "LED-B5"]
-LEDS_NOT_MET = {"LED-B1": 2.9, "LED-B2": 2.9, "LED-B3": 3.4}            # measured spectral angle, degrees
-LINES_MET = ["FL4", "FL6", "FL10", "FL11", "FL12", "HP1", "HP2", "HP3"]
-LINES_NOT_MET = {"FL1": (1.09, 0.92), "FL2": (1.43, 1.79), "FL3": (3.09, 4.26),     # measured white ΔE00,
-                 "FL5": (1.11, 1.02), "FL7": (3.71, 3.54), "FL8": (2.19, 4.07),     # smoothed angle °
-                 "FL9": (1.60, 4.57), "HP4": (0.96, 4.82), "HP5": (1.11, 3.16)}
+LEDS_MET = ["LED-B5"]
+LEDS_NOT_MET = {"LED-B1": 2.93, "LED-B2": 2.91, "LED-B3": 3.27, "LED-B4": 2.15}   # measured spectral angle, degrees
+LINES_MET = ["FL4", "FL5", "FL6", "FL10", "FL11", "FL12", "HP1", "HP2", "HP3"]
+LINES_NOT_MET = {"FL1": (1.23, 0.65), "FL2": (1.12, 0.83), "FL3": (3.17, 4.34),     # measured white ΔE00,
+                 "FL7": (3.40, 3.25), "FL8": (2.03, 3.51),                          # smoothed angle °
+                 "FL9": (1.43, 4.31), "HP4": (0.49, 5.36), "HP5": (1.00, 3.16)}
 # HP4's white point was 0.46 before the correction's amplitude got its hyperprior (settings.CORRECTION_SCALES,
-# chosen on held-in lamps): the stiffly corrected Planckian now takes more of its posterior (0.96)
+# chosen on held-in lamps), 0.96 with it on the Planckian and daylight candidates; with the measured and mixture
+# candidates given it too (the held-in scales stage's choice) these values moved (white, smoothed angle, before →
+# now): FL1 (1.09, 0.92) → (1.23, 0.65), FL2 (1.43, 1.79) → (1.12, 0.83), FL3 (3.09, 4.26) → (3.17, 4.34), FL5
+# (1.11, 1.02) → (0.19, 0.22) (now met), FL7 (3.71, 3.54) → (3.40, 3.25), FL8 (2.19, 4.07) → (2.03, 3.51), FL9
+# (1.60, 4.57) → (1.43, 4.31), HP4 (0.96, 4.82) → (0.49, 5.36), HP5 (1.11, 3.16) → (1.00, 3.16); LED angles
+# B1–B3 2.9 / 2.9 / 3.4 → 2.93 / 2.91 / 3.27°, B4 1.37° → 2.15° (no longer met: a measured TM-30 pc-LED with the
+# small correction takes 0.48 of its posterior), B5 1.59° → 1.69°
 
 
 @pytest.mark.parametrize("name", ("A", "D50", "D65", "D75"))
