@@ -405,7 +405,7 @@ def correction_stage(lamps, cams, guard=None, workers=1):
 
 
 #: ``--stage interval``'s grid: (INTERVAL_TEMPERATURE, INTERVAL_INFLATION); (1, 1) is the plain posterior.
-INTERVAL_GRID = tuple(itertools.product((1.0, 0.5, 0.3, 0.2), (1.0, 1.25, 1.5, 2.0)))
+INTERVAL_GRID = tuple(itertools.product((1.0, 0.5, 0.3, 0.2, 0.1, 0.05), (1.0, 1.25, 1.5, 2.0, 3.0)))
 INTERVAL_NOISES = (0.0, 0.02)
 
 
