@@ -404,8 +404,10 @@ def correction_stage(lamps, cams, guard=None, workers=1):
 
 
 
-#: ``--stage interval``'s grid: (INTERVAL_TEMPERATURE, INTERVAL_INFLATION); (1, 1) is the plain posterior.
-INTERVAL_GRID = tuple(itertools.product((1.0, 0.5, 0.3, 0.2, 0.1, 0.05), (1.0, 1.25, 1.5, 2.0, 3.0)))
+#: ``--stage interval``'s grid: (INTERVAL_TEMPERATURE, INTERVAL_INFLATION, INTERVAL_INFLATION_MEASURED); (1, 1, 1) is
+#: the plain posterior.
+INTERVAL_GRID = ((1.0, 1.0, 1.0),) + tuple(itertools.product((0.5, 0.3, 0.2, 0.1, 0.05), (1.0, 1.25, 1.5, 2.0),
+                                                               (1.25, 1.5, 2.0, 3.0, 4.0)))
 INTERVAL_NOISES = (0.0, 0.02)
 
 
@@ -445,7 +447,8 @@ def _interval_lamp(task):
 
 
 def interval_stage(lamps, cams, workers=1):
-    """The calibration of the posterior draws (``settings.INTERVAL_TEMPERATURE``, ``INTERVAL_INFLATION``).
+    """The calibration of the posterior draws (``settings.INTERVAL_TEMPERATURE``, ``INTERVAL_INFLATION``,
+    ``INTERVAL_INFLATION_MEASURED``: the last for the measured and mixture candidates).
 
     Every held-in lamp noise-free and with 2 % noise per band (seed 1000 + index). Criterion, as for the
     reflectance draws (``tools/fit_reflectance_settings.py --stage interval``): among the options with ≥ 80 % of
@@ -460,10 +463,10 @@ def interval_stage(lamps, cams, workers=1):
     cols = [(k, nz) for nz in INTERVAL_NOISES for k in sorted(set(kinds))]
     print("\nShare of lamps with coverage ≥ 0.8 per kind and noise (median relative half-width); last column: "
           "median relative half-width over all cases.\n")
-    print("| temperature | inflation | " + " | ".join(f"{k} {nz:.0%}" for k, nz in cols) + " | all: width |")
-    print("|---:|---:|" + "---|" * len(cols) + "---:|")
+    print("| temperature | inflation | inflation (measured) | " + " | ".join(f"{k} {nz:.0%}" for k, nz in cols) + " | all: width |")
+    print("|---:|---:|---:|" + "---|" * len(cols) + "---:|")
     ok = []
-    for j, (tau, g) in enumerate(INTERVAL_GRID):
+    for j, (tau, g, gm) in enumerate(INTERVAL_GRID):
         cells, passes = [], True
         for k, nz in cols:
             sel = (case_kind == k) & (case_noise == nz)
@@ -472,13 +475,14 @@ def interval_stage(lamps, cams, workers=1):
             cells.append(f"{share:.0%} ({np.median(res[sel, j, 1]):.3f})")
         width = float(np.median(res[:, j, 1]))
         if passes:
-            ok.append((width, tau, g))
-        print(f"| {tau:g} | {g:g} | " + " | ".join(cells) + f" | {width:.3f} |", flush=True)
+            ok.append((width, tau, g, gm))
+        print(f"| {tau:g} | {g:g} | {gm:g} | " + " | ".join(cells) + f" | {width:.3f} |", flush=True)
     if not ok:
-        print("\nno option meets the criterion; INTERVAL_TEMPERATURE, INTERVAL_INFLATION stay (1, 1)")
+        print("\nno option meets the criterion; INTERVAL_TEMPERATURE, INTERVAL_INFLATION(_MEASURED) stay (1, 1, 1)")
         return
-    width, tau, g = min(ok)
-    print(f"\nchosen: INTERVAL_TEMPERATURE = {tau:g}, INTERVAL_INFLATION = {g:g} (median relative half-width "
+    width, tau, g, gm = min(ok)
+    print(f"\nchosen: INTERVAL_TEMPERATURE = {tau:g}, INTERVAL_INFLATION = {g:g}, INTERVAL_INFLATION_MEASURED = {gm:g} "
+          f"(median relative half-width "
           f"{width:.3f}; plain posterior {float(np.median(res[:, 0, 1])):.3f})")
 
 

@@ -145,7 +145,8 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
     seed : int, optional
         Seed of those draws.
     calibrated : bool, optional
-        Calibrate the draws (:data:`.settings.INTERVAL_TEMPERATURE`, :data:`.settings.INTERVAL_INFLATION`);
+        Calibrate the draws (:data:`.settings.INTERVAL_TEMPERATURE`, :data:`.settings.INTERVAL_INFLATION`,
+        :data:`.settings.INTERVAL_INFLATION_MEASURED`);
         ``False`` gives the plain Laplace posterior's. The estimate is the same either way.
 
     Returns
@@ -159,7 +160,8 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
         ``methods``.
     """
     fits, A, s, sigma = _fit_candidates(band_values, camera, noise, exclude, methods, near_duplicate_deg)
-    calibration = (settings.INTERVAL_TEMPERATURE, settings.INTERVAL_INFLATION) if calibrated else (1.0, 1.0)
+    calibration = ((settings.INTERVAL_TEMPERATURE, settings.INTERVAL_INFLATION, settings.INTERVAL_INFLATION_MEASURED)
+                   if calibrated else (1.0, 1.0, 1.0))
     return _summarise(fits, A, s, sigma, n_samples, seed, calibration)
 
 
@@ -185,8 +187,9 @@ def _fit_candidates(band_values, camera, noise, exclude, methods, near_duplicate
     return fits, A, s, sigma
 
 
-def _summarise(fits, A, s, sigma, n_samples, seed, calibration=(1.0, 1.0)):
-    """The estimate from the fits; ``calibration`` = (temperature, inflation) of the draws only."""
+def _summarise(fits, A, s, sigma, n_samples, seed, calibration=(1.0, 1.0, 1.0)):
+    """The estimate from the fits; ``calibration`` = (temperature, inflation, inflation of the measured and mixture
+    candidates) of the draws only."""
     from scipy.stats import chi2 as chi2_dist
 
     logz = np.array([f.log_evidence for f in fits])
@@ -203,13 +206,14 @@ def _summarise(fits, A, s, sigma, n_samples, seed, calibration=(1.0, 1.0)):
     rng = np.random.default_rng(seed)
     draws = []
     # the draws are calibrated (settings.INTERVAL_TEMPERATURE, settings.INTERVAL_INFLATION); the estimate is not
-    tau, g = calibration
+    tau, g, g_measured = calibration
     wd = np.exp(tau * (logz - logz.max()))
     wd /= wd.sum()
     counts = rng.multinomial(int(n_samples), wd) if n_samples > 0 else np.zeros(len(fits), int)
     for f, n in zip(fits, counts):
         if n:
-            draws.append(f.sample_spectra(int(n), rng, inflation=g))
+            measured = f.candidate.family in ("library", "mixture")
+            draws.append(f.sample_spectra(int(n), rng, inflation=g_measured if measured else g))
     samples = np.concatenate(draws) if draws else None
     return IlluminantEstimate(
         spectrum=Spectrum(GRID_NM, np.maximum(E, 0.0), name=f"estimated illuminant ({best.candidate.family})"),

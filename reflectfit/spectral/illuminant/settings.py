@@ -10,7 +10,8 @@ cameras, over a grid).  Its output is recorded in ``benchmarks/RESULTS_generalis
 
 __all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "CORRECTION_AMPLITUDE", "CORRECTION_LENGTH_NM",
            "CORRECTION_SCALES", "CORRECTION_SCALED_FAMILIES", "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM",
-           "PHOSPHOR_COMPONENTS", "FAMILY_LOG_PRIOR", "INTERVAL_TEMPERATURE", "INTERVAL_INFLATION", "ENVELOPE_FAMILIES",
+           "PHOSPHOR_COMPONENTS", "FAMILY_LOG_PRIOR", "INTERVAL_TEMPERATURE", "INTERVAL_INFLATION",
+           "INTERVAL_INFLATION_MEASURED", "ENVELOPE_FAMILIES",
            "ENVELOPE_EDGE_NM", "ENVELOPE_WIDTH_NM", "ENVELOPE_PRIOR"]
 
 #: Gaussian-process prior of the ``smooth`` candidate on ln E(λ): amplitude (natural-log units) and
@@ -84,6 +85,7 @@ FAMILY_LOG_PRIOR = {}
 #: estimate, :meth:`IlluminantEstimate.interval`).
 INTERVAL_TEMPERATURE = 0.2
 INTERVAL_INFLATION = 1.25
+INTERVAL_INFLATION_MEASURED = 1.25
 
 #: An envelope's short-wavelength cut-off (:func:`._candidate.envelope_variants`): the families whose candidates
 #: are fitted with and without a logistic edge, the edge's prior (mean, sd, lower, upper bound; nm), the width's
