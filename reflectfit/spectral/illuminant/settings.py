@@ -75,17 +75,20 @@ FAMILY_LOG_PRIOR = {}
 #: the candidates in proportion to ``evidence ** INTERVAL_TEMPERATURE`` (a tempered, "safe Bayes" model posterior:
 #: under misspecification — a lamp in no family or library — the exact posterior concentrates on one candidate
 #: that is wrong with confidence), and each candidate's Laplace covariance is multiplied by
-#: ``INTERVAL_INFLATION²``.  Chosen by ``tools/fit_illuminant_settings.py --stage interval``: on the held-in lamps
-#: (measured LOO, synthetic smooth, synthetic LEDs; noise-free and 2 %), the pair with the smallest median relative
-#: half-width among those with ≥ 80 % of each kind's lamps at coverage ≥ 0.8 (benchmarks/RESULTS_generalisation.md,
-#: "Settings: illuminant interval calibration").  (1, 1) is the uncalibrated Laplace posterior.  On 140 held-in
-#: measured lamps (each with every candidate within 3° left out), 70 smooth lamps and 70 LEDs, the two shipped
-#: cameras alternating, the measured lamps covered went 58 % → 81 % noise-free and 73 % → 82 % at 2 % noise
-#: (smooth 91 → 100 %, LEDs 93 → 97 %), the median relative half-width 0.061 → 0.101 (the interval containing the
-#: estimate, :meth:`IlluminantEstimate.interval`).
-INTERVAL_TEMPERATURE = 0.2
-INTERVAL_INFLATION = 1.25
-INTERVAL_INFLATION_MEASURED = 1.25
+#: ``INTERVAL_INFLATION²``, the measured and mixture candidates' by ``INTERVAL_INFLATION_MEASURED²`` (a lamp held
+#: out of the library is explained by a neighbour, confidently).  Chosen by ``tools/fit_illuminant_settings.py
+#: --stage interval``: on the held-in lamps (measured LOO, synthetic smooth, synthetic LEDs; noise-free and 2 %),
+#: the option with the smallest median relative half-width among those with ≥ 80 % of each kind's lamps at
+#: coverage ≥ 0.8 (benchmarks/RESULTS_generalisation.md, "Settings: illuminant interval calibration").  (1, 1, 1)
+#: is the uncalibrated Laplace posterior.  Rerun after the measured candidates got the correction's hyperprior
+#: (which made their posteriors narrower: no option of the earlier grid, τ ≥ 0.2 and one inflation ≤ 2, passed
+#: any more): on 140 held-in measured lamps (each with every candidate within 3° left out), 70 smooth lamps and 70
+#: LEDs, the two shipped cameras alternating, the measured lamps covered went 49 % → 80 % noise-free and 64 % →
+#: 91 % at 2 % noise (smooth 96 → 100 %, LEDs 94 → 96 %), the median relative half-width 0.052 → 0.138 (LEDs
+#: 0.188, measured 0.123, smooth 0.066).  Before that change the stage had chosen τ 0.2 and one inflation 1.25.
+INTERVAL_TEMPERATURE = 0.05
+INTERVAL_INFLATION = 1.0
+INTERVAL_INFLATION_MEASURED = 4.0
 
 #: An envelope's short-wavelength cut-off (:func:`._candidate.envelope_variants`): the families whose candidates
 #: are fitted with and without a logistic edge, the edge's prior (mean, sd, lower, upper bound; nm), the width's
