@@ -129,11 +129,11 @@ def test_illuminant_intervals_are_calibrated(camera, A):
 def test_illuminant_intervals_are_calibrated_on_held_in_measured_lamps(camera, A):
     """Every 20th held-in measured lamp (sorted names; the defaults' candidates, so no test spectrum), each with
     every candidate within 3° left out: with the calibrated draws (settings.INTERVAL_TEMPERATURE,
-    INTERVAL_INFLATION) at least 60 % of them have the truth within two half-widths at ≥ 80 % of 400–700 nm —
-    the stage chose the setting for 80 % on 140 such lamps on two cameras, and 60 % is two binomial standard
-    errors (√(0.8·0.2/19) ≈ 0.09) below that — and at least 20 points more than with the plain posterior's
-    draws (42 % of these 19 lamps); not uselessly wide (median relative half-width ≤ 0.3); the estimate itself
-    is the same."""
+    INTERVAL_INFLATION, INTERVAL_INFLATION_MEASURED) at least 60 % of them have the truth within two half-widths at
+    ≥ 80 % of 400–700 nm — the stage chose the setting for 80 % on 140 such lamps on two cameras, and 60 % is two
+    binomial standard errors (√(0.8·0.2/19) ≈ 0.09) below that; these 19 give 89 % — and at least 20 points more
+    than with the plain posterior's draws (37 % of these 19 lamps); not uselessly wide (median relative half-width
+    ≤ 0.3; these give 0.148); the estimate itself is the same."""
     from reflectfit.spectral.illuminant.library import measured_candidates
 
     allm = measured_candidates()
