@@ -62,9 +62,10 @@ LINES_NOT_MET = {"FL1": (1.23, 0.65), "FL2": (1.12, 0.83), "FL3": (3.17, 4.34), 
 @pytest.mark.parametrize("name", ("A", "D50", "D65", "D75"))
 def test_cie_sources_are_recovered_by_their_family(name, camera, A):
     """A CIE daylight or illuminant A is its family's model exactly: with the correction's amplitude
-    marginalised (settings.CORRECTION_SCALES) the estimate is that model (measured ≤ 0.012°, default camera;
-    0.5–0.64° for the daylights before, when the broad correction left a Planckian 15–25 % of the posterior).
-    Bound 0.1°: ten times the measured value, far below the old error."""
+    marginalised (settings.CORRECTION_SCALES) the estimate is that model (measured 0.009–0.070°, D75 the largest,
+    and ≤ 0.017 ΔE00, default camera; ≤ 0.012° with the two-point hyperprior before the 0.5 factor was added; 0.5–0.64°
+    for the daylights with one amplitude, when the broad correction left a Planckian 15–25 % of the posterior).
+    Bound 0.1°: above the measured values (deterministic: noise-free band values), far below the old error."""
     E = _truth(name)
     e = il.estimate_illuminant(A @ E, camera, n_samples=0).spectrum.values
     assert sc.spectral_angle_deg(e, E) <= 0.1
