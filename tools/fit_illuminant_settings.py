@@ -275,6 +275,15 @@ def _passes(per, per0, guard):
                                 for k in per0)
 
 
+def _choose(results, start, guard):
+    """The option with the lowest criterion among those that pass the guard against ``start``; ``start`` itself
+    unless that lowers the criterion by ≥ 1 %.  ``results``: option -> (criterion, per-kind (mean, 90th))."""
+    crit0, per0 = results[start]
+    ok = {o: r for o, r in results.items() if _passes(r[1], per0, guard)}
+    best = min(ok, key=lambda o: ok[o][0])
+    return start if ok[best][0] > 0.99 * crit0 else best
+
+
 def _pool_map(workers):
     if workers > 1:
         from multiprocessing import Pool
@@ -308,11 +317,7 @@ def scales_stage(lamps, cams, guard=None, workers=1):
         print(f"| {', '.join(f'{x:g}' for x in scales)} | {', '.join(fams) or '—'} | {crit:.3f} | "
               + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in per.values())
               + f" | {np.median(rows[smooth, 2]):.2f} |", flush=True)
-    crit0, per0 = results[options[0]]
-    ok = {o: r for o, r in results.items() if _passes(r[1], per0, guard)}
-    best = min(ok, key=lambda o: ok[o][0])
-    if ok[best][0] > 0.99 * crit0:
-        best = options[0]
+    best, crit0 = _choose(results, options[0], guard), results[options[0]][0]
     print(f"\nchosen: CORRECTION_SCALES = {best[0]}, CORRECTION_SCALED_FAMILIES = {best[1]} "
           f"(criterion {results[best][0]:.3f}; single amplitude {crit0:.3f})")
 
@@ -352,12 +357,7 @@ def envelope_stage(lamps, cams, guard=None, workers=1):
                            for k in sorted(set(kinds)))
         print(f"| {', '.join(fams) or '—'} | {'—' if edge is None else f'{edge[0]:g}, {edge[1]:g}'} | {crit:.3f} | "
               + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in per.values()) + f" | {angles} |", flush=True)
-    start = ENVELOPE_OPTIONS[0]
-    crit0, per0 = results[start]
-    ok = {o: r for o, r in results.items() if _passes(r[1], per0, guard)}
-    best = min(ok, key=lambda o: ok[o][0])
-    if ok[best][0] > 0.99 * crit0:
-        best = start
+    best, crit0 = _choose(results, ENVELOPE_OPTIONS[0], guard), results[ENVELOPE_OPTIONS[0]][0]
     print(f"\nchosen: ENVELOPE_FAMILIES = {best[0]}, ENVELOPE_EDGE_NM = {best[1]} "
           f"(criterion {results[best][0]:.3f}; no envelope {crit0:.3f})")
 
@@ -371,34 +371,19 @@ def correction_stage(lamps, cams, guard=None, workers=1):
     kinds = np.array([_kind(n, m) for n, _, m in lamps])
     grid = [(settings.CORRECTION_AMPLITUDE, settings.CORRECTION_LENGTH_NM)]
     grid += [p for p in itertools.product((0.2, 0.4, 0.8), (60.0, 100.0, 150.0, 250.0)) if p != grid[0]]
-    if workers > 1:
-        from multiprocessing import Pool
-
-        pool = Pool(workers)
-        pmap = lambda f, t: pool.map(f, t, chunksize=2)  # noqa: E731
-    else:
-        pmap = lambda f, t: [f(x) for x in t]  # noqa: E731
+    pmap = _pool_map(workers)
     print("\n| correction amplitude | correction length nm | criterion | "
           + " | ".join(f"{k} mean / 90th" for k in sorted(set(kinds))) + " | median angle ° (smooth kinds) |")
     print("|---:|---:|---:|" + "---|" * len(set(kinds)) + "---:|")
     results = {}
     for ca, cl in grid:
         rows = np.array(pmap(_one_lamp, [(lamp, cams[i % len(cams)][0], ca, cl) for i, lamp in enumerate(lamps)]))
-        d = rows[:, 0]
-        per = {k: (d[kinds == k].mean(), np.percentile(d[kinds == k], 90)) for k in sorted(set(kinds))}
-        crit = float(np.mean([v[0] for v in per.values()]))
+        crit, per = _kind_table(rows, kinds)
         results[(ca, cl)] = (crit, per)
         smooth = np.isin(kinds, ("smooth", "daylight"))
         print(f"| {ca} | {cl:g} | {crit:.3f} | " + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in per.values())
               + f" | {np.median(rows[smooth, 2]):.2f} |", flush=True)
-    shipped = grid[0]
-    crit0, per0 = results[shipped]
-    ok = {p: r for p, r in results.items()
-          if guard is None or all(r[1][k][0] <= (1 + guard) * per0[k][0] and r[1][k][1] <= (1 + guard) * per0[k][1]
-                                  for k in per0)}
-    best = min(ok, key=lambda p: ok[p][0])
-    if ok[best][0] > 0.99 * crit0:
-        best = shipped
+    best, crit0 = _choose(results, grid[0], guard), results[grid[0]][0]
     print(f"\nchosen: CORRECTION_AMPLITUDE = {best[0]}, CORRECTION_LENGTH_NM = {best[1]:g} "
           f"(criterion {results[best][0]:.3f}; shipped {crit0:.3f})")
 

@@ -205,7 +205,8 @@ def _summarise(fits, A, s, sigma, n_samples, seed, calibration=(1.0, 1.0, 1.0)):
     chi2 = ((m - s) / sigma) ** 2
     rng = np.random.default_rng(seed)
     draws = []
-    # the draws are calibrated (settings.INTERVAL_TEMPERATURE, settings.INTERVAL_INFLATION); the estimate is not
+    # the draws are calibrated (settings.INTERVAL_TEMPERATURE, settings.INTERVAL_INFLATION and, for the measured
+    # and mixture candidates, settings.INTERVAL_INFLATION_MEASURED); the estimate is not
     tau, g, g_measured = calibration
     wd = np.exp(tau * (logz - logz.max()))
     wd /= wd.sum()

@@ -159,8 +159,8 @@ def envelope_variants(cands):
     ``λ_c = μ_c + σ_c x`` (nm) and the width ``w = w₀ exp(σ_w x')`` (nm), priors N(0, 1) on x, x'
     (:data:`.settings.ENVELOPE_EDGE_NM`, :data:`.settings.ENVELOPE_WIDTH_NM`); the copy has prior probability
     :data:`.settings.ENVELOPE_PRIOR` and the original the rest, so that the family's evidence is the sum over the
-    two.  Others are returned as they
-    are; with ``ENVELOPE_FAMILIES`` empty the candidates are unchanged."""
+    two.  Others are returned as they are; with ``ENVELOPE_FAMILIES`` empty (the default: the held-in stage refused
+    the variant) the candidates are unchanged."""
     from dataclasses import replace
 
     from . import settings
