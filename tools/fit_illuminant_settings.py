@@ -391,8 +391,8 @@ def correction_stage(lamps, cams, guard=None, workers=1):
 
 #: ``--stage interval``'s grid: (INTERVAL_TEMPERATURE, INTERVAL_INFLATION, INTERVAL_INFLATION_MEASURED); (1, 1, 1) is
 #: the plain posterior.
-INTERVAL_GRID = ((1.0, 1.0, 1.0),) + tuple(itertools.product((0.5, 0.3, 0.2, 0.1, 0.05), (1.0, 1.25, 1.5, 2.0),
-                                                               (1.25, 1.5, 2.0, 3.0, 4.0)))
+INTERVAL_GRID = tuple(itertools.product((1.0, 0.5, 0.3, 0.2, 0.1, 0.05), (1.0, 1.25, 1.5, 2.0),
+                                         (1.0, 1.25, 1.5, 2.0, 3.0, 4.0)))
 INTERVAL_NOISES = (0.0, 0.02)
 
 
@@ -428,7 +428,7 @@ def _interval_lamp(task):
         vis = sc.VISIBLE
         out.append((float(np.mean(np.abs(truth - v)[vis] <= 2.0 * half[vis] + 1e-12)),
                     float(np.median(half[vis] / np.maximum(np.abs(v[vis]), 1e-12)))))
-    return out
+    return fits[0].candidate.family, out
 
 
 def interval_stage(lamps, cams, workers=1):
@@ -442,7 +442,9 @@ def interval_stage(lamps, cams, workers=1):
     kinds = np.array([_kind(n, m) for n, _, m in lamps])
     tasks = [(lamp, cams[i % len(cams)][0], noise, 1000 + i) for noise in INTERVAL_NOISES
              for i, lamp in enumerate(lamps)]
-    res = np.array(_pool_map(workers)(_interval_lamp, tasks))          # (cases, options, 2)
+    out = _pool_map(workers)(_interval_lamp, tasks)
+    best_family = np.array([f for f, _ in out])
+    res = np.array([r for _, r in out])                               # (cases, options, 2)
     case_kind = np.concatenate([kinds] * len(INTERVAL_NOISES))
     case_noise = np.repeat(INTERVAL_NOISES, len(lamps))
     cols = [(k, nz) for nz in INTERVAL_NOISES for k in sorted(set(kinds))]
@@ -469,6 +471,68 @@ def interval_stage(lamps, cams, workers=1):
     print(f"\nchosen: INTERVAL_TEMPERATURE = {tau:g}, INTERVAL_INFLATION = {g:g}, INTERVAL_INFLATION_MEASURED = {gm:g} "
           f"(median relative half-width "
           f"{width:.3f}; plain posterior {float(np.median(res[:, 0, 1])):.3f})")
+    _interval_by_group(res, best_family, case_kind, case_noise, INTERVAL_GRID.index((tau, g, gm)))
+
+
+#: A group of ``settings.INTERVAL_GROUPS`` gets a calibration of its own only with at least this many held-in cases
+#: at each noise level (fewer: the pooled one).
+INTERVAL_GROUP_MIN_CASES = 20
+
+
+def _interval_by_group(res, best_family, case_kind, case_noise, pooled):
+    """The draws' calibration conditional on the best candidate's family (``settings.INTERVAL_BY_GROUP``).
+
+    Every group starts at the pooled option; then, group by group (largest first, two passes), the option with the
+    smallest median relative half-width over the group's cases among those that keep ≥ 80 % of the cases covered (coverage
+    ≥ 0.8) in that group *and* in every lamp kind, at both noise levels (the pooled criterion, now also conditional
+    on what the estimator can see)."""
+    groups = settings.INTERVAL_GROUPS
+    case_group = np.array([next((i for i, gr in enumerate(groups) if f in gr), -1) for f in best_family])
+    print("\nCases by the best candidate's family (noise-free / 2 %): "
+          + ", ".join(f"{'+'.join(gr)} {np.sum((case_group == i) & (case_noise == 0))} / "
+                      f"{np.sum((case_group == i) & (case_noise > 0))}" for i, gr in enumerate(groups)))
+    own = [i for i in range(len(groups))
+           if all(np.sum((case_group == i) & (case_noise == nz)) >= INTERVAL_GROUP_MIN_CASES for nz in INTERVAL_NOISES)]
+    choice = {i: pooled for i in range(len(groups))}
+    rows = np.arange(res.shape[0])
+
+    def per_case(ch):
+        j = np.array([ch.get(c, pooled) for c in case_group])
+        return res[rows, j, 0], res[rows, j, 1]
+
+    def passes(ch):
+        cov, _ = per_case(ch)
+        sets = [case_kind == k for k in set(case_kind)] + [case_group == i for i in own]
+        return all(np.mean(cov[sel & (case_noise == nz)] >= 0.8) >= 0.8 for sel in sets for nz in INTERVAL_NOISES)
+
+    order = sorted(own, key=lambda i: -np.sum(case_group == i))
+    for _ in range(2):
+        for i in order:
+            trials = [(float(np.median(per_case({**choice, i: j})[1][case_group == i])), j)
+                      for j in range(len(INTERVAL_GRID)) if passes({**choice, i: j})]
+            if trials:
+                choice[i] = min(trials)[1]
+    print("\n| best candidate's family | cases | temperature | inflation | inflation (measured) | "
+          + " | ".join(f"covered {nz:.0%}" for nz in INTERVAL_NOISES) + " | width |")
+    print("|---|---:|---:|---:|---:|" + "---:|" * len(INTERVAL_NOISES) + "---:|")
+    cov, wid = per_case(choice)
+    for i, gr in enumerate(groups):
+        sel = case_group == i
+        if not sel.any():
+            continue
+        tau, g, gm = INTERVAL_GRID[choice[i] if i in own else pooled]
+        cells = [f"{np.mean(cov[sel & (case_noise == nz)] >= 0.8):.0%}" for nz in INTERVAL_NOISES]
+        print(f"| {'+'.join(gr)}{'' if i in own else ' (pooled: too few cases)'} | {sel.sum()} | {tau:g} | {g:g} | "
+              f"{gm:g} | " + " | ".join(cells) + f" | {np.median(wid[sel]):.3f} |")
+    print("\n| lamp kind | " + " | ".join(f"covered {nz:.0%}" for nz in INTERVAL_NOISES) + " | width |")
+    print("|---|" + "---:|" * len(INTERVAL_NOISES) + "---:|")
+    for k in sorted(set(case_kind)):
+        sel = case_kind == k
+        print(f"| {k} | " + " | ".join(f"{np.mean(cov[sel & (case_noise == nz)] >= 0.8):.0%}" for nz in INTERVAL_NOISES)
+              + f" | {np.median(wid[sel]):.3f} |")
+    by_group = {groups[i]: INTERVAL_GRID[choice[i]] for i in own if choice[i] != pooled}
+    print(f"\nchosen: INTERVAL_BY_GROUP = {by_group} (median relative half-width over all cases "
+          f"{float(np.median(wid)):.3f}; pooled {float(np.median(res[:, pooled, 1])):.3f})")
 
 
 if __name__ == "__main__":

@@ -145,8 +145,9 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
     seed : int, optional
         Seed of those draws.
     calibrated : bool, optional
-        Calibrate the draws (:data:`.settings.INTERVAL_TEMPERATURE`, :data:`.settings.INTERVAL_INFLATION`,
-        :data:`.settings.INTERVAL_INFLATION_MEASURED`);
+        Calibrate the draws (:func:`.settings.interval_calibration` of the best candidate's family:
+        :data:`.settings.INTERVAL_BY_GROUP`, else :data:`.settings.INTERVAL_TEMPERATURE`,
+        :data:`.settings.INTERVAL_INFLATION`, :data:`.settings.INTERVAL_INFLATION_MEASURED`);
         ``False`` gives the plain Laplace posterior's. The estimate is the same either way.
 
     Returns
@@ -160,8 +161,7 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
         ``methods``.
     """
     fits, A, s, sigma = _fit_candidates(band_values, camera, noise, exclude, methods, near_duplicate_deg)
-    calibration = ((settings.INTERVAL_TEMPERATURE, settings.INTERVAL_INFLATION, settings.INTERVAL_INFLATION_MEASURED)
-                   if calibrated else (1.0, 1.0, 1.0))
+    calibration = settings.interval_calibration(fits[0].candidate.family) if calibrated else (1.0, 1.0, 1.0)
     return _summarise(fits, A, s, sigma, n_samples, seed, calibration)
 
 
@@ -205,8 +205,8 @@ def _summarise(fits, A, s, sigma, n_samples, seed, calibration=(1.0, 1.0, 1.0)):
     chi2 = ((m - s) / sigma) ** 2
     rng = np.random.default_rng(seed)
     draws = []
-    # the draws are calibrated (settings.INTERVAL_TEMPERATURE, settings.INTERVAL_INFLATION and, for the measured
-    # and mixture candidates, settings.INTERVAL_INFLATION_MEASURED); the estimate is not
+    # the draws are calibrated (settings.interval_calibration of the best candidate's family: a temperature, an
+    # inflation and, for the measured and mixture candidates, an inflation of their own); the estimate is not
     tau, g, g_measured = calibration
     wd = np.exp(tau * (logz - logz.max()))
     wd /= wd.sum()

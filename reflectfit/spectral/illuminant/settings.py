@@ -11,7 +11,8 @@ cameras, over a grid).  Its output is recorded in ``benchmarks/RESULTS_generalis
 __all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "CORRECTION_AMPLITUDE", "CORRECTION_LENGTH_NM",
            "CORRECTION_SCALES", "CORRECTION_SCALED_FAMILIES", "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM",
            "PHOSPHOR_COMPONENTS", "FAMILY_LOG_PRIOR", "INTERVAL_TEMPERATURE", "INTERVAL_INFLATION",
-           "INTERVAL_INFLATION_MEASURED", "ENVELOPE_FAMILIES",
+           "INTERVAL_INFLATION_MEASURED", "INTERVAL_GROUPS", "INTERVAL_BY_GROUP", "interval_calibration",
+           "ENVELOPE_FAMILIES",
            "ENVELOPE_EDGE_NM", "ENVELOPE_WIDTH_NM", "ENVELOPE_PRIOR"]
 
 #: Gaussian-process prior of the ``smooth`` candidate on ln E(λ): amplitude (natural-log units) and
@@ -89,6 +90,27 @@ FAMILY_LOG_PRIOR = {}
 INTERVAL_TEMPERATURE = 0.05
 INTERVAL_INFLATION = 1.0
 INTERVAL_INFLATION_MEASURED = 4.0
+
+#: The draws' calibration conditional on the family of the best candidate (the MAP, which is known at estimation
+#: time): a "Mondrian" calibration, one (temperature, inflation, measured inflation) per group of
+#: :data:`INTERVAL_GROUPS`, and the pooled triple above for a group not in :data:`INTERVAL_BY_GROUP`.  A single
+#: pooled calibration is set by the cases hardest to cover — measured lamps held out of the library, explained
+#: confidently by a neighbour — and widens every other case's draws with them: a CIE daylight recovered by the
+#: daylight family to 0.07° got draws spread over every candidate, and the predicted colour spread that report.md
+#: states from them was about twice the actual error (100 % of the benchmark's surfaces within its 90th
+#: percentile).  Chosen by ``tools/fit_illuminant_settings.py --stage interval`` (see there); the numbers are in
+#: benchmarks/RESULTS_generalisation.md, "Settings: illuminant interval calibration by the best candidate's family".
+INTERVAL_GROUPS = (("planck", "daylight"), ("led",), ("library", "mixture"), ("smooth",))
+INTERVAL_BY_GROUP = {}
+
+
+def interval_calibration(family):
+    """(temperature, inflation, measured inflation) of the draws when the best candidate is of ``family``."""
+    for group in INTERVAL_GROUPS:
+        if family in group and group in INTERVAL_BY_GROUP:
+            return INTERVAL_BY_GROUP[group]
+    return (INTERVAL_TEMPERATURE, INTERVAL_INFLATION, INTERVAL_INFLATION_MEASURED)
+
 
 #: An envelope's short-wavelength cut-off (:func:`._candidate.envelope_variants`): the families whose candidates
 #: are fitted with and without a logistic edge, the edge's prior (mean, sd, lower, upper bound; nm), the width's
