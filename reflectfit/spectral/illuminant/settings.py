@@ -101,7 +101,7 @@ INTERVAL_INFLATION_MEASURED = 4.0
 #: percentile).  Chosen by ``tools/fit_illuminant_settings.py --stage interval`` (see there); the numbers are in
 #: benchmarks/RESULTS_generalisation.md, "Settings: illuminant interval calibration by the best candidate's family".
 INTERVAL_GROUPS = (("planck", "daylight"), ("led",), ("library", "mixture"), ("smooth",))
-INTERVAL_BY_GROUP = {}
+INTERVAL_BY_GROUP = {("planck", "daylight"): (0.5, 1.25, 4.0), ("led",): (0.1, 1.0, 1.5)}
 
 
 def interval_calibration(family):
