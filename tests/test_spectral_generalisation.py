@@ -131,9 +131,10 @@ def test_illuminant_intervals_are_calibrated_on_held_in_measured_lamps(camera, A
     every candidate within 3° left out: with the calibrated draws (settings.INTERVAL_TEMPERATURE,
     INTERVAL_INFLATION, INTERVAL_INFLATION_MEASURED) at least 60 % of them have the truth within two half-widths at
     ≥ 80 % of 400–700 nm — the stage chose the setting for 80 % on 140 such lamps on two cameras, and 60 % is two
-    binomial standard errors (√(0.8·0.2/19) ≈ 0.09) below that; these 19 give 89 % — and at least 20 points more
+    binomial standard errors (√(0.8·0.2/19) ≈ 0.09) below that; these 19 give 79 % (89 % with one pooled
+    calibration for every best family) — and at least 20 points more
     than with the plain posterior's draws (37 % of these 19 lamps); not uselessly wide (median relative half-width
-    ≤ 0.3; these give 0.148); the estimate itself is the same."""
+    ≤ 0.3; these give 0.118); the estimate itself is the same."""
     from reflectfit.spectral.illuminant.library import measured_candidates
 
     allm = measured_candidates()
@@ -155,6 +156,45 @@ def test_illuminant_intervals_are_calibrated_on_held_in_measured_lamps(camera, A
     calibrated, plain = np.mean(np.array(cov[True]) >= 0.8), np.mean(np.array(cov[False]) >= 0.8)
     assert calibrated >= 0.6 and calibrated >= plain + 0.2, (calibrated, plain)
     assert np.median(width) <= 0.3
+
+
+def test_draws_are_calibrated_by_the_best_candidates_family(camera, A, monkeypatch):
+    """The draws' calibration depends on the family of the best candidate (settings.interval_calibration): a CIE
+    illuminant that its family recovers (D65: daylight, A: Planckian; test spectra, which the stage never saw) gets
+    the narrower draws of that group, the estimate is unchanged, E's interval still covers the truth, and the colour
+    spread report.md states (ColorChecker patches, every third, under D65) is not uselessly wide and not
+    overconfident: its 90th percentile's median ≤ 1.5 ΔE00 (measured 0.86 / 1.19 for D65 / A, against 1.71 / 4.35
+    with the pooled calibration of every group; the actual errors' 90th percentile is 0.63 / 0.82) and the actual
+    ΔE00 within it for ≥ 80 % of the patches (measured 100 %)."""
+    from reflectfit.spectral.illuminant import settings
+
+    assert settings.interval_calibration("mixture") == (settings.INTERVAL_TEMPERATURE, settings.INTERVAL_INFLATION,
+                                                        settings.INTERVAL_INFLATION_MEASURED)
+    for family in ("planck", "daylight"):
+        assert settings.interval_calibration(family) == settings.INTERVAL_BY_GROUP[("planck", "daylight")]
+    d65 = named_illuminant("D65")
+    held = held_out_test_reflectances()
+    patches = [v for k, v in held.items() if k.startswith(("BabelColor", "ColorChecker", "ISO"))][::3]
+    for light, family in (("D65", "daylight"), ("A", "planck")):
+        E = named_illuminant(light)(GRID_NM)
+        ill = estimate_illuminant(A @ E, camera)
+        assert ill.family == family
+        with monkeypatch.context() as m:
+            m.setattr(settings, "INTERVAL_BY_GROUP", {})
+            pooled = estimate_illuminant(A @ E, camera)
+        assert np.array_equal(ill.spectrum.values, pooled.spectrum.values)
+        lo, hi = ill.interval()
+        plo, phi = pooled.interval()
+        assert np.median(hi - lo) < np.median(phi - plo)
+        assert _coverage(E, ill.spectrum.values, lo, hi)[0] >= 0.8     # noise-free: E is on the estimate's scale
+        inside, p90 = [], []
+        for i, S in enumerate(patches):
+            est = estimate_reflectance(A @ (E * S), ill.spectrum, camera, illuminant_samples=ill.samples, seed=i)
+            v = est.spectrum.values
+            p90.append(float(np.percentile(sc.body_colour_delta_e00(est.samples, v, d65), 90)))
+            inside.append(sc.body_colour_delta_e00(v, S, d65) <= p90[-1])
+        assert np.median(p90) <= 1.5, (light, np.median(p90))
+        assert np.mean(inside) >= 0.8, (light, np.mean(inside))
 
 
 def test_reflectance_intervals_carry_the_illuminant_uncertainty(camera, A):
@@ -210,7 +250,7 @@ def test_reflectance_intervals_are_calibrated_held_in(camera, A):
                 p90 = float(np.percentile(sc.body_colour_delta_e00(est.samples, v), 90))
                 spread.append((sc.body_colour_delta_e00(v, S) <= p90, p90))
     assert np.mean([inside for inside, _ in spread]) >= 0.8
-    assert np.median([p90 for _, p90 in spread]) <= 4.0
+    assert np.median([p90 for _, p90 in spread]) <= 2.5
     assert np.mean(cov[True]) >= 0.7
     assert np.mean(cov[True]) >= np.mean(cov[False]) + 0.1
     assert np.median(width[True]) <= 0.1

@@ -81,7 +81,8 @@ def main():
                     "prior log-weights (settings.FAMILY_LOG_PRIOR), the GP settings as shipped; correction: the "
                     "correction's amplitude and length scale on a grid, criterion and guard as the family stage's; "
                     "scales: the correction amplitude's hyperprior (settings.CORRECTION_SCALES); interval: the "
-                    "calibration of the posterior draws (settings.INTERVAL_TEMPERATURE, INTERVAL_INFLATION); envelope: the "
+                    "calibration of the posterior draws (settings.INTERVAL_TEMPERATURE, INTERVAL_INFLATION(_MEASURED), "
+                    "INTERVAL_BY_GROUP); envelope: the "
                     "short-wavelength envelope variant (settings.ENVELOPE_FAMILIES, ENVELOPE_EDGE_NM)")
     ap.add_argument("--daylights", type=int, default=0, help="also CIE daylights of random CCT (4000–10000 K) among "
                     "the held-in lamps")
@@ -438,7 +439,10 @@ def interval_stage(lamps, cams, workers=1):
     Every held-in lamp noise-free and with 2 % noise per band (seed 1000 + index). Criterion, as for the
     reflectance draws (``tools/fit_reflectance_settings.py --stage interval``): among the options with ≥ 80 % of
     each lamp kind's lamps at coverage ≥ 0.8 (the truth within two half-widths of the 68 % interval at ≥ 80 % of
-    400–700 nm) at both noise levels, the one with the smallest median relative half-width over all cases."""
+    400–700 nm) at both noise levels, the one with the smallest median relative half-width over all cases (the
+    pooled calibration); then the calibration conditional on the best candidate's family
+    (``settings.INTERVAL_BY_GROUP``, :func:`_interval_by_group`).  Run with ``--daylights 20`` so that the
+    Planckian/daylight group holds lamps its families describe exactly."""
     kinds = np.array([_kind(n, m) for n, _, m in lamps])
     tasks = [(lamp, cams[i % len(cams)][0], noise, 1000 + i) for noise in INTERVAL_NOISES
              for i, lamp in enumerate(lamps)]

@@ -6,8 +6,8 @@ band values say little about a spectrum of 95 samples, so :func:`estimate_illumi
 models of E by their **evidence** — the marginal likelihood of the band values under the sensor noise
 (Laplace approximation, :mod:`reflectfit.spectral.laplace`) — and returns the posterior mean over candidates of
 their MAP spectra, with posterior draws (model-averaged over candidates) from which the 68 % interval is taken;
-the draws are calibrated on held-in lamps (a tempered model posterior and a widened Laplace covariance,
-:data:`.settings.INTERVAL_TEMPERATURE`, :data:`.settings.INTERVAL_INFLATION`).
+the draws are calibrated on held-in lamps (a tempered model posterior and a widened Laplace covariance, set by
+the family of the best candidate: :func:`.settings.interval_calibration`).
 
 Methods (the registry :data:`ILLUMINANT_METHODS`, one module each, in the manner of ``colour.recovery``):
 
@@ -89,7 +89,7 @@ class IlluminantEstimate:
         Whether Σ χ² is within the 99 % quantile of χ²_K: the band values are reproduced within their noise.
     samples : array of shape (N, W)
         Posterior draws of E(λ) on :data:`GRID_NM` (model-averaged over candidates, calibrated: see
-        :data:`.settings.INTERVAL_TEMPERATURE`), same scale as ``spectrum``.
+        :func:`.settings.interval_calibration`), same scale as ``spectrum``.
     sigma : array of shape (K,)
         The band standard deviations used (band units).
     """

@@ -87,6 +87,9 @@ FAMILY_LOG_PRIOR = {}
 #: LEDs, the two shipped cameras alternating, the measured lamps covered went 49 % → 80 % noise-free and 64 % →
 #: 91 % at 2 % noise (smooth 96 → 100 %, LEDs 94 → 96 %), the median relative half-width 0.052 → 0.138 (LEDs
 #: 0.188, measured 0.123, smooth 0.066).  Before that change the stage had chosen τ 0.2 and one inflation 1.25.
+#: Rerun with 20 CIE daylights among the held-in lamps and the grid extended to τ 1 and a measured inflation of
+#: 1 (144 options): the same option (median relative half-width 0.133).  It is now the calibration of the groups that
+#: :data:`INTERVAL_BY_GROUP` leaves out.
 INTERVAL_TEMPERATURE = 0.05
 INTERVAL_INFLATION = 1.0
 INTERVAL_INFLATION_MEASURED = 4.0
@@ -98,8 +101,15 @@ INTERVAL_INFLATION_MEASURED = 4.0
 #: confidently by a neighbour — and widens every other case's draws with them: a CIE daylight recovered by the
 #: daylight family to 0.07° got draws spread over every candidate, and the predicted colour spread that report.md
 #: states from them was about twice the actual error (100 % of the benchmark's surfaces within its 90th
-#: percentile).  Chosen by ``tools/fit_illuminant_settings.py --stage interval`` (see there); the numbers are in
-#: benchmarks/RESULTS_generalisation.md, "Settings: illuminant interval calibration by the best candidate's family".
+#: percentile).  Chosen by ``tools/fit_illuminant_settings.py --stage interval --lamps 140 --daylights 20``: the
+#: held-in lamps above and 20 CIE daylights; each group with ≥ 20 cases at each noise level (planck+daylight 91 / 93
+#: noise-free / 2 %, led 142 / 132, library+mixture 53 / 61; smooth 14 / 14 keeps the pooled one) takes the
+#: option of the grid with its own smallest median relative half-width that keeps ≥ 80 % of its cases *and* of
+#: every lamp kind's covered at both noise levels.  A Planckian or daylight best: τ 0.5, g 1.25 (width 0.035, its
+#: cases 95 % / 98 % covered); an LED best: τ 0.1, measured g 1.5 (0.164; 82 % / 85 %); a measured or mixture best
+#: keeps the pooled option, which the measured kind needs (80 % / 84 % covered with the groups' options).  Median
+#: relative half-width over all cases 0.133 → 0.103.  The numbers are in benchmarks/RESULTS_generalisation.md,
+#: "Settings: illuminant interval calibration by the best candidate's family".
 INTERVAL_GROUPS = (("planck", "daylight"), ("led",), ("library", "mixture"), ("smooth",))
 INTERVAL_BY_GROUP = {("planck", "daylight"): (0.5, 1.25, 4.0), ("led",): (0.1, 1.0, 1.5)}
 
