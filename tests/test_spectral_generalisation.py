@@ -21,9 +21,12 @@ Subsets and bounds (noise-free band values, default camera unless stated):
   wide); the estimate itself is identical with the calibration switched off; the body-colour spread report.md
   states is not overconfident: the actual ΔE00 D65 lies within the draws' 90th percentile for at least 80 % of
   the cases (nominal 90 %; 80 % is under two binomial standard errors, √(0.9·0.1/24) ≈ 0.06, below it — these 24
-  give 100 %, the benchmark 97 %; draws that drop E's uncertainty and the calibration give 75 % here) and that
-  percentile's median is ≤ 4 ΔE00 (not uselessly wide: about twice the 1.7 of these cases; the benchmark's rows
-  1.3–3.1 noise-free);
+  give 100 %, the benchmark 98 %; draws that drop E's uncertainty and the calibration give 75 % here) and that
+  percentile's median is ≤ 2.5 ΔE00 (not uselessly wide: about twice the 1.23 of these cases; 1.7 with one pooled
+  calibration of E's draws; the benchmark's rows 1.1–2.1 noise-free);
+* the draws' calibration by the best candidate's family: CIE D65 and A (daylight and Planckian best) take their
+  group's narrower draws, the estimate unchanged, E still covered, the colour spread's 90th percentile ≤ 1.5 ΔE00
+  and holding ≥ 80 % of ColorChecker patches;
 * regression of benchmark numbers (synthetic smooth lamps, 16, seed 3): median angle ≤ 0.5°, 90th percentile
   white ΔE00 ≤ 0.5, and at most one lamp worse than the minimum-curvature baseline's white point by > 0.3;
   on three camera designs nobody tuned on (12 smooth lamps each), median angle ≤ 1° and white 90th ≤ 1 (twice
