@@ -487,9 +487,9 @@ def _interval_by_group(res, best_family, case_kind, case_noise, pooled):
     """The draws' calibration conditional on the best candidate's family (``settings.INTERVAL_BY_GROUP``).
 
     Every group starts at the pooled option; then, group by group (largest first, two passes), the option with the
-    smallest median relative half-width over the group's cases among those that keep ≥ 80 % of the cases covered (coverage
-    ≥ 0.8) in that group *and* in every lamp kind, at both noise levels (the pooled criterion, now also conditional
-    on what the estimator can see)."""
+    smallest median relative half-width over the group's cases among those that keep ≥ 80 % of the cases covered
+    (coverage ≥ 0.8) in that group *and* in every lamp kind, at both noise levels (the pooled criterion, now also
+    conditional on what the estimator can see)."""
     groups = settings.INTERVAL_GROUPS
     case_group = np.array([next((i for i, gr in enumerate(groups) if f in gr), -1) for f in best_family])
     print("\nCases by the best candidate's family (noise-free / 2 %): "
