@@ -321,12 +321,14 @@ def test_no_highlight_textured_says_how_to_give_the_illuminant(tmp_path):
     assert not any("illuminant's spectrum is not determined" in w for w in est.warnings), est.warnings
 
 
-def test_flat_object_highlight_is_found_over_regions(tmp_path):
+def test_flat_object_highlight_is_found_over_regions(tmp_path, monkeypatch):
     """A flat painted tile (scenes/painted_tile.xml at 128×96, a checker of three colours): its highlight is far
     wider than a block, so the blocks' affine bodies take it; the region fit (step 2c) sees it against each
     region's own body and decides. Measured 2026-12-17 (seeds 3, 4, 5): γ +0.58, +0.18, +0.21 %, E 1.02, 0.46,
     1.23° (the level fit before step 2c, seed 3: γ +0.05 %, E 1.44°; on the 256×192 dev tiles and disks it was
-    off by 4–24 % in γ). The bounds: the issue's 2 % on γ, and E within 2.5° (twice the largest over the seeds)."""
+    off by 4–24 % in γ). The bounds: the issue's 2 % on γ, and E within 2.5° (twice the largest over the seeds).
+    E's draws take the pooled calibration (``conditional=False``): y carries no standard errors here."""
+    import reflectfit.spectral.illuminant as I
     from reflectfit import painted
     from reflectfit.forward import simulate
     from reflectfit.pipeline.texture import estimate_texture
@@ -340,7 +342,10 @@ def test_flat_object_highlight_is_found_over_regions(tmp_path):
     tex, _ = painted.painted_texture("checker", ["red", "cyan", "neutral 5 (.70 D)"], size=(256, 256))
     truth = painted.textured_params(tmp_path / "truth_reflectance.exr", tex)
     cap, _, info = simulate(scene, default_camera(), truth, spp=128, seed=3, full_well=8000, read_noise=3)
+    calls, estimate_illuminant = [], I.estimate_illuminant
+    monkeypatch.setattr(I, "estimate_illuminant", lambda *a, **kw: calls.append(kw) or estimate_illuminant(*a, **kw))
     est = estimate_texture([cap], [scene], default_camera(), saturation=info["saturation"], sharp_edges=False)
+    assert calls and all(kw.get("conditional") is False for kw in calls), calls
     d = est.diagnostics
     g_err = est.params.gamma / truth.gamma - 1
     print("flat tile:", d["highlight_fit"], d["highlight_regions"], f"γ {100 * g_err:+.2f} %",

@@ -186,6 +186,7 @@ def test_draws_are_calibrated_by_the_best_candidates_family(camera, A, monkeypat
             m.setattr(settings, "INTERVAL_BY_GROUP", {})
             pooled = estimate_illuminant(A @ E, camera)
         assert np.array_equal(ill.spectrum.values, pooled.spectrum.values)
+        assert np.array_equal(estimate_illuminant(A @ E, camera, conditional=False).samples, pooled.samples)
         lo, hi = ill.interval()
         plo, phi = pooled.interval()
         assert np.median(hi - lo) < np.median(phi - plo)

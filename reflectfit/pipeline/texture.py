@@ -1674,7 +1674,10 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
                             "point-emitter luminance")
     elif seen_y:
         kw = {} if illuminant_exclude is None else {"exclude": tuple(illuminant_exclude)}
-        ill = estimate_illuminant(np.maximum(y, 0.0), camera, **kw)
+        # y carries no standard errors here (the uniform pipeline passes the geometric fit's) and a model bias of a
+        # few per cent per band on blends: the pooled calibration of E's draws, not the family-conditional one,
+        # which trusts the stated noise where a family fits (benchmarks/RESULTS_textures.md, "E's 68 % interval")
+        ill = estimate_illuminant(np.maximum(y, 0.0), camera, conditional=False, **kw)
         E_y = ill.spectrum.on_grid(GRID_NM)
         s_lum = lum_ref / max(luminance(E_y), 1e-300)
         E = E_y.scaled(s_lum)

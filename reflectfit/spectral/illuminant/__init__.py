@@ -118,7 +118,7 @@ class IlluminantEstimate:
 
 def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TEST_SPECTRA,
                         methods=tuple(ILLUMINANT_METHODS), near_duplicate_deg=NEAR_DUPLICATE_DEG,
-                        n_samples=N_SAMPLES, seed=0, calibrated=True):
+                        n_samples=N_SAMPLES, seed=0, calibrated=True, conditional=True):
     """Estimate an illuminant's spectral power distribution from its band values.
 
     Parameters
@@ -149,6 +149,12 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
         :data:`.settings.INTERVAL_BY_GROUP`, else :data:`.settings.INTERVAL_TEMPERATURE`,
         :data:`.settings.INTERVAL_INFLATION`, :data:`.settings.INTERVAL_INFLATION_MEASURED`);
         ``False`` gives the plain Laplace posterior's. The estimate is the same either way.
+    conditional : bool, optional
+        With ``calibrated``: the calibration of the best candidate's family (:data:`.settings.INTERVAL_BY_GROUP`;
+        default), or (``False``) the pooled one for every family — for band values whose stated noise does not
+        describe their errors (the textured pipeline's highlight values, which carry no standard errors and a
+        model bias of a few per cent per band): the family-conditional draws trust the noise model where a
+        family fits, and cover such values less (benchmarks/RESULTS_textures.md).
 
     Returns
     -------
@@ -161,7 +167,12 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
         ``methods``.
     """
     fits, A, s, sigma = _fit_candidates(band_values, camera, noise, exclude, methods, near_duplicate_deg)
-    calibration = settings.interval_calibration(fits[0].candidate.family) if calibrated else (1.0, 1.0, 1.0)
+    if not calibrated:
+        calibration = (1.0, 1.0, 1.0)
+    elif conditional:
+        calibration = settings.interval_calibration(fits[0].candidate.family)
+    else:
+        calibration = (settings.INTERVAL_TEMPERATURE, settings.INTERVAL_INFLATION, settings.INTERVAL_INFLATION_MEASURED)
     return _summarise(fits, A, s, sigma, n_samples, seed, calibration)
 
 
