@@ -167,12 +167,8 @@ def estimate_illuminant(band_values, camera, *, noise=None, exclude=HELD_OUT_TES
         ``methods``.
     """
     fits, A, s, sigma = _fit_candidates(band_values, camera, noise, exclude, methods, near_duplicate_deg)
-    if not calibrated:
-        calibration = (1.0, 1.0, 1.0)
-    elif conditional:
-        calibration = settings.interval_calibration(fits[0].candidate.family)
-    else:
-        calibration = (settings.INTERVAL_TEMPERATURE, settings.INTERVAL_INFLATION, settings.INTERVAL_INFLATION_MEASURED)
+    calibration = (settings.interval_calibration(fits[0].candidate.family if conditional else None) if calibrated
+                   else (1.0, 1.0, 1.0))
     return _summarise(fits, A, s, sigma, n_samples, seed, calibration)
 
 

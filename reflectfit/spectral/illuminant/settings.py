@@ -114,8 +114,9 @@ INTERVAL_GROUPS = (("planck", "daylight"), ("led",), ("library", "mixture"), ("s
 INTERVAL_BY_GROUP = {("planck", "daylight"): (0.5, 1.25, 4.0), ("led",): (0.1, 1.0, 1.5)}
 
 
-def interval_calibration(family):
-    """(temperature, inflation, measured inflation) of the draws when the best candidate is of ``family``."""
+def interval_calibration(family=None):
+    """(temperature, inflation, measured inflation) of the draws when the best candidate is of ``family``; the
+    pooled calibration for ``None`` or a family in no group of :data:`INTERVAL_BY_GROUP`."""
     for group in INTERVAL_GROUPS:
         if family in group and group in INTERVAL_BY_GROUP:
             return INTERVAL_BY_GROUP[group]
