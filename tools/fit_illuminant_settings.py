@@ -458,14 +458,12 @@ def interval_stage(lamps, cams, workers=1):
     print("|---:|---:|---:|" + "---|" * len(cols) + "---:|")
     ok = []
     for j, (tau, g, gm) in enumerate(INTERVAL_GRID):
-        cells, passes = [], True
+        cells = []
         for k, nz in cols:
             sel = (case_kind == k) & (case_noise == nz)
-            share = float(np.mean(res[sel, j, 0] >= 0.8))
-            passes &= share >= 0.8
-            cells.append(f"{share:.0%} ({np.median(res[sel, j, 1]):.3f})")
+            cells.append(f"{np.mean(res[sel, j, 0] >= 0.8):.0%} ({np.median(res[sel, j, 1]):.3f})")
         width = float(np.median(res[:, j, 1]))
-        if passes:
+        if _covered(res[:, j, 0], [case_kind == k for k in set(case_kind)], case_noise):
             ok.append((width, tau, g, gm))
         print(f"| {tau:g} | {g:g} | {gm:g} | " + " | ".join(cells) + f" | {width:.3f} |", flush=True)
     if not ok:
@@ -476,6 +474,12 @@ def interval_stage(lamps, cams, workers=1):
           f"(median relative half-width "
           f"{width:.3f}; plain posterior {float(np.median(res[:, 0, 1])):.3f})")
     _interval_by_group(res, best_family, case_kind, case_noise, INTERVAL_GRID.index((tau, g, gm)))
+
+
+def _covered(coverage, sets, case_noise):
+    """The interval stage's rule: in every set of cases (a boolean mask) and at every noise level, ≥ 80 % of the
+    cases have coverage ≥ 0.8."""
+    return all(np.mean(coverage[sel & (case_noise == nz)] >= 0.8) >= 0.8 for sel in sets for nz in INTERVAL_NOISES)
 
 
 #: A group of ``settings.INTERVAL_GROUPS`` gets a calibration of its own only with at least this many held-in cases
@@ -505,9 +509,8 @@ def _interval_by_group(res, best_family, case_kind, case_noise, pooled):
         return res[rows, j, 0], res[rows, j, 1]
 
     def passes(ch):
-        cov, _ = per_case(ch)
-        sets = [case_kind == k for k in set(case_kind)] + [case_group == i for i in own]
-        return all(np.mean(cov[sel & (case_noise == nz)] >= 0.8) >= 0.8 for sel in sets for nz in INTERVAL_NOISES)
+        return _covered(per_case(ch)[0], [case_kind == k for k in set(case_kind)] + [case_group == i for i in own],
+                        case_noise)
 
     order = sorted(own, key=lambda i: -np.sum(case_group == i))
     for _ in range(2):
