@@ -147,7 +147,7 @@ from .texture_blend import fit_blend_interface
 from .texture_fill import choose_fill, fill_unseen
 
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for",
-           "BLOCK_PX", "AFFINE", "WEIGHTED",
+           "BLOCK_PX", "BLOCK_SHIFTS", "AFFINE", "WEIGHTED",
            "HIGHLIGHT_FIT", "NEUTRAL_BODY_DEG", "LEVEL_ITERATIONS", "REGION_FIT", "REGION_EDGE_P", "REGION_MAX_CHI2",
            "REGION_MIN_PIXELS", "REGION_SE_RATIO", "INTERFACE_NEGATIVE_SHARE", "UV_SEAM_RATIO",
            "Y_ITERATIONS", "BLEND_INTERFACE", "GAMMA_FROM_TEXELS", "DECONV_ITERATIONS", "MAX_COLOURS",
@@ -157,6 +157,13 @@ __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "d
 
 #: Side of the image blocks that group pixels for the geometric fit (pixels).
 BLOCK_PX = 8
+#: Shifts (rows, columns; pixels) of the block grid whose fits are combined (cycle spinning, Coifman & Donoho 1995):
+#: the affine bodies of the blocks take a share of the lobe that depends on where the grid's edges cross it, so one
+#: grid's γ depends on the grid's placement — on smooth blends under CIE A by −4.6 … +5.2 % between the four shifts,
+#: and a sharp boundary on a grid edge near the highlight can lose the lobe (−51 %). The geometric stage fits every
+#: shift and keeps the median γ (benchmarks/RESULTS_textures.md, "The block grid's placement"); ``((0, 0),)`` is one
+#: grid.
+BLOCK_SHIFTS = ((0, 0), (0, BLOCK_PX // 2), (BLOCK_PX // 2, 0), (BLOCK_PX // 2, BLOCK_PX // 2))
 #: Whether each segment's body values may vary linearly over it (a colour gradient) rather than be constant.
 AFFINE = True
 #: Experiment (off; benchmarks/RESULTS_textures.md, "Per-band noise of the bench captures"): fit the noise model
@@ -393,9 +400,10 @@ def texture_size_for(geometries, rows_list):
 
 
 # -- the segment fit ----------------------------------------------------------------------------------------------
-def _block_ids(geometry, rows):
-    px = geometry.pixels[rows]
-    nbx = (geometry.width + BLOCK_PX - 1) // BLOCK_PX
+def _block_ids(geometry, rows, shift=(0, 0)):
+    """Block index of each fitted pixel, the block grid moved by ``shift`` = (rows, columns) pixels."""
+    px = geometry.pixels[rows] + np.asarray(shift, dtype=geometry.pixels.dtype)
+    nbx = (geometry.width + BLOCK_PX + BLOCK_PX - 1) // BLOCK_PX
     return (px[:, 0] // BLOCK_PX) * nbx + px[:, 1] // BLOCK_PX
 
 
@@ -528,6 +536,51 @@ class _SegmentFit:
         B = self.B(gamma, n)
         x, y, r, _ = _segment_solve(self.A, B, self.M, seg, w, self.D)
         return gamma, n, x, y, r, B
+
+
+@dataclass
+class _GridFit:
+    """The state of :func:`_grid_fit` on one segmentation: its γ, segments, the weights of its last fit
+    (``w_fit``) and those after it (``w``), the noise model, and the affine offsets ``D``."""
+
+    gamma: float
+    seg: np.ndarray
+    w_fit: np.ndarray
+    w: np.ndarray
+    noise: tuple
+    D: np.ndarray
+
+
+def _grid_fit(fit, pixels, seg, lit, *, gamma0, n0, warm, iterations=2):
+    """``iterations`` fits of the segment model on segments ``seg`` (steps 2 and 4), each reweighted by the last
+    one's residuals (IRLS), the first started at ``warm`` (a grid search where None): a :class:`_GridFit`."""
+    if AFFINE:
+        fit.set_offsets(pixels, seg)
+    w = lit.astype(float)
+    gamma = warm
+    noise = None
+    for _ in range(iterations):
+        w_fit = w
+        gamma, _, _, _, r, _ = fit.fit(seg, w, gamma0=gamma0, n0=n0, fit_n=False, warm=gamma)
+        noise = _noise_model(fit.M[w > 0], r[w > 0], seg[w > 0])
+        w = lit * _robust_weights(r, fit.M, seg, noise) * _precision(fit.M, noise)
+    return _GridFit(float(gamma), seg, w_fit, w, noise, fit.D)
+
+
+def _median_grid_fit(fits):
+    """The median γ of the grids' fits (:data:`BLOCK_SHIFTS`), the fit whose γ is nearest it, and every γ."""
+    gammas = np.array([f.gamma for f in fits])
+    gamma = float(np.median(gammas))
+    return gamma, fits[int(np.argmin(np.abs(gammas - gamma)))], [float(g) for g in gammas]
+
+
+def _grid_fit_at(fit, grid_fit, gamma, n):
+    """A grid's fit solved again at ``gamma`` (its segments and last weights): (x per pixel, y, residual, B,
+    segments, weights for the next fit, noise model); ``fit.D`` is set to the grid's offsets."""
+    fit.D = grid_fit.D
+    B = fit.B(gamma, n)
+    xs, y, r, _ = _segment_solve(fit.A, B, fit.M, grid_fit.seg, grid_fit.w_fit, fit.D)
+    return xs, y, r, B, grid_fit.seg, grid_fit.w, grid_fit.noise
 
 
 def _gamma_from_texels(fit, use, w, resid, gamma, n):
@@ -1367,35 +1420,25 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     report("geometric", 0.0, "blocks")
     fit = _SegmentFit(weights, values)
     offsets = np.cumsum([0] + [rr.size for rr in rows])
-    blocks = np.concatenate([_block_ids(g, rr) + 10 ** 7 * c for c, (g, rr) in enumerate(zip(geometry, rows))])
+    grids = [np.concatenate([_block_ids(g, rr, shift) + 10 ** 7 * c for c, (g, rr) in enumerate(zip(geometry, rows))])
+             for shift in BLOCK_SHIFTS]
     pixels = np.concatenate([g.pixels[rr] for g, rr in zip(geometry, rows)]).astype(float)
-    seg = _relabel(blocks)
-    if AFFINE:
-        fit.set_offsets(pixels, seg)
-    w = lit.astype(float)
-    gamma, n = gamma0, n0
-    noise = None
-    warm = None
-    for it in range(2):                                              # blocks only, with IRLS
-        gamma, n, xs, y, r, B = fit.fit(seg, w, gamma0=gamma0, n0=n0, fit_n=False, warm=warm)
-        warm = gamma
-        noise = _noise_model(fit.M[w > 0], r[w > 0], seg[w > 0])
-        w = lit * _robust_weights(r, fit.M, seg, noise) * _precision(fit.M, noise)
+    n = n0
+    # blocks only, with IRLS, on every shift of the grid; the median γ
+    gamma, grid_fit, gamma_shifts = _median_grid_fit(
+        [_grid_fit(fit, pixels, _relabel(b), lit, gamma0=gamma0, n0=n0, warm=None) for b in grids])
+    xs, y, r, B, seg, w, noise = _grid_fit_at(fit, grid_fit, gamma, n0)
     report("geometric", 0.4, f"γ = {gamma:.4g} rad (blocks)")
 
     A = fit.A
     labels = None
     centres = None
-    for it in range(2):                                              # blocks ∩ colours
+    for it in range(2):                                              # blocks ∩ colours, the same colours on every grid
         centres, labels = _body_clusters(fit.M, A, B, y, noise, lit)
-        seg = _relabel(blocks * (MAX_COLOURS + 1) + labels)
-        if AFFINE:
-            fit.set_offsets(pixels, seg)
-        w = lit.astype(float)
-        for _ in range(2):
-            gamma, n, xs, y, r, B = fit.fit(seg, w, gamma0=gamma0, n0=n0, fit_n=False, warm=gamma)
-            noise = _noise_model(fit.M[w > 0], r[w > 0], seg[w > 0])
-            w = lit * _robust_weights(r, fit.M, seg, noise) * _precision(fit.M, noise)
+        gamma, grid_fit, gamma_shifts = _median_grid_fit(
+            [_grid_fit(fit, pixels, _relabel(b * (MAX_COLOURS + 1) + labels), lit, gamma0=gamma0, n0=n0, warm=gamma)
+             for b in grids])
+        xs, y, r, B, seg, w, noise = _grid_fit_at(fit, grid_fit, gamma, n0)
     report("geometric", 0.8, f"γ = {gamma:.4g} rad ({len(centres)} colours)")
 
     # highlights, θQ span, n ------------------------------------------------------------------------------------
@@ -1503,7 +1546,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
             if gamma_ok and regions_silent and not lobe_confirmed(B, y):
                 refused.append(f"the block fit's (γ {gamma:.3g} rad): not seen by the regions grown without it")
                 gamma_ok = False
-    region_summary = {"gamma_blocks": gamma_blocks, "y_min_share_blocks": y_share_blocks,
+    region_summary = {"gamma_blocks": gamma_blocks, "gamma_block_shifts": gamma_shifts,
+                      "y_min_share_blocks": y_share_blocks,
                       "gamma_regions": gamma_regions, "gamma_rel_se_blocks": se_blocks,
                       "gamma_rel_se_regions": se_regions, "regions_chi2": chi2_regions,
                       "highlight_pixels_regions": n_hl_regions, "refused": refused,
