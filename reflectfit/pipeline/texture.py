@@ -15,7 +15,10 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
 
 1. **segments** — the pixels are cut into image blocks of :data:`BLOCK_PX` × :data:`BLOCK_PX` pixels; after the
    first fit each block is further cut by body colour (step 3), so that a segment holds one colour. Each segment
-   s has its own body band values x_s; y, γ (and n) are shared.
+   s has its own body band values x_s; y, γ (and n) are shared. The affine bodies take a share of the lobe that
+   depends on where the block edges cross it, so the fit is made on every shift of the block grid in
+   :data:`BLOCK_SHIFTS` (cycle spinning) and the median γ kept, with the fit of the shift nearest it solved again
+   at that γ; the body colours of step 3 are found once from that consensus and cut every grid alike.
 2. **variable projection** — for fixed (γ, n) the model is linear in (x_s, y) for each band; x_s are eliminated in
    closed form (Schur complement: y_k = [Σ B m − Σ_s (Σ_s AB)(Σ_s Am)/Σ_s A²] / [Σ B² − Σ_s (Σ_s AB)²/Σ_s A²]) and
    the projected residual is minimised over log γ (a grid, then a bounded scalar search), and over (log γ, n)
@@ -412,11 +415,12 @@ def _relabel(ids):
     return inv.ravel()
 
 
-def _segment_solve(A, B, M, seg, w, D=None):
+def _segment_solve(A, B, M, seg, w, D=None, y=None):
     """Weighted least squares of m = A x_seg + B y per band, x eliminated in closed form (Schur complement).
 
     With ``D`` (N, 2) — pixel offsets from the segment's centre — each segment's body values are affine in them,
-    x_p = x_s + D_p g_s (a colour gradient), eliminated the same way with 3×3 normal matrices.
+    x_p = x_s + D_p g_s (a colour gradient), eliminated the same way with 3×3 normal matrices. With ``y`` (K,)
+    given, only the bodies are solved for.
 
     Returns (x at each pixel (N, K), y (K,), residual (N, K), x per segment (S, K))."""
     nseg = int(seg.max()) + 1
@@ -442,9 +446,10 @@ def _segment_solve(A, B, M, seg, w, D=None):
     inv = np.linalg.inv(reg)
     inv[empty] = 0.0
     iFB = np.einsum("spq,sq->sp", inv, FtB)                              # (S, P)
-    den = float(np.sum(w * B * B) - np.sum(FtB * iFB))
-    num = (w * B) @ M - np.einsum("sp,spk->k", iFB, FtM)
-    y = num / den if den > 1e-12 * max(float(np.sum(w * B * B)), 1e-300) else np.zeros(K)
+    if y is None:
+        den = float(np.sum(w * B * B) - np.sum(FtB * iFB))
+        num = (w * B) @ M - np.einsum("sp,spk->k", iFB, FtM)
+        y = num / den if den > 1e-12 * max(float(np.sum(w * B * B)), 1e-300) else np.zeros(K)
     coef = np.einsum("spq,sqk->spk", inv, FtM - FtB[:, :, None] * y[None, None, :])   # (S, P, K)
     x_pix = np.einsum("np,npk->nk", F / np.maximum(A, 1e-300)[:, None], coef[seg])
     r = M - A[:, None] * x_pix - B[:, None] * y[None, :]
@@ -574,13 +579,19 @@ def _median_grid_fit(fits):
     return gamma, fits[int(np.argmin(np.abs(gammas - gamma)))], [float(g) for g in gammas]
 
 
-def _grid_fit_at(fit, grid_fit, gamma, n):
-    """A grid's fit solved again at ``gamma`` (its segments and last weights): (x per pixel, y, residual, B,
-    segments, weights for the next fit, noise model); ``fit.D`` is set to the grid's offsets."""
-    fit.D = grid_fit.D
+def _grids_at(fit, fits, chosen, gamma, n):
+    """Every grid's fit solved again at ``gamma`` (its segments and last weights) and y their mean; the bodies,
+    residual and weights of the ``chosen`` one given that y: (x per pixel, y, residual, B, segments, weights for
+    the next fit, noise model). ``fit.D`` is left at the chosen grid's offsets."""
     B = fit.B(gamma, n)
-    xs, y, r, _ = _segment_solve(fit.A, B, fit.M, grid_fit.seg, grid_fit.w_fit, fit.D)
-    return xs, y, r, B, grid_fit.seg, grid_fit.w, grid_fit.noise
+    ys = []
+    for f in fits:
+        fit.D = f.D
+        ys.append(_segment_solve(fit.A, B, fit.M, f.seg, f.w_fit, fit.D)[1])
+    y = np.mean(ys, axis=0)
+    fit.D = chosen.D
+    xs, _, r, _ = _segment_solve(fit.A, B, fit.M, chosen.seg, chosen.w_fit, fit.D, y=y)
+    return xs, y, r, B, chosen.seg, chosen.w, chosen.noise
 
 
 def _gamma_from_texels(fit, use, w, resid, gamma, n):
@@ -1425,9 +1436,9 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     pixels = np.concatenate([g.pixels[rr] for g, rr in zip(geometry, rows)]).astype(float)
     n = n0
     # blocks only, with IRLS, on every shift of the grid; the median γ
-    gamma, grid_fit, gamma_shifts = _median_grid_fit(
-        [_grid_fit(fit, pixels, _relabel(b), lit, gamma0=gamma0, n0=n0, warm=None) for b in grids])
-    xs, y, r, B, seg, w, noise = _grid_fit_at(fit, grid_fit, gamma, n0)
+    grid_fits = [_grid_fit(fit, pixels, _relabel(b), lit, gamma0=gamma0, n0=n0, warm=None) for b in grids]
+    gamma, chosen, gamma_shifts = _median_grid_fit(grid_fits)
+    xs, y, r, B, seg, w, noise = _grids_at(fit, grid_fits, chosen, gamma, n0)
     report("geometric", 0.4, f"γ = {gamma:.4g} rad (blocks)")
 
     A = fit.A
@@ -1435,10 +1446,10 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     centres = None
     for it in range(2):                                              # blocks ∩ colours, the same colours on every grid
         centres, labels = _body_clusters(fit.M, A, B, y, noise, lit)
-        gamma, grid_fit, gamma_shifts = _median_grid_fit(
-            [_grid_fit(fit, pixels, _relabel(b * (MAX_COLOURS + 1) + labels), lit, gamma0=gamma0, n0=n0, warm=gamma)
-             for b in grids])
-        xs, y, r, B, seg, w, noise = _grid_fit_at(fit, grid_fit, gamma, n0)
+        grid_fits = [_grid_fit(fit, pixels, _relabel(b * (MAX_COLOURS + 1) + labels), lit, gamma0=gamma0, n0=n0,
+                               warm=gamma) for b in grids]
+        gamma, chosen, gamma_shifts = _median_grid_fit(grid_fits)
+        xs, y, r, B, seg, w, noise = _grids_at(fit, grid_fits, chosen, gamma, n0)
     report("geometric", 0.8, f"γ = {gamma:.4g} rad ({len(centres)} colours)")
 
     # highlights, θQ span, n ------------------------------------------------------------------------------------
