@@ -278,6 +278,45 @@ def test_block_fit_with_an_undetermined_gamma_leaves_the_highlight_to_the_region
 
 
 @pytest.mark.slow
+def test_gamma_does_not_depend_on_where_the_block_grid_falls(tmp_path, monkeypatch):
+    """four-sharp under CIE A as the bench captures it (256×192, 256 spp, seed 0). The block fit's affine bodies
+    take a share of the lobe that depends on where the block edges cross it: with one grid moved by half a block
+    in both directions the block fit loses the lobe (γ −51 %, its cost flat there) and the estimate's γ is −26 %;
+    on the grid at (0, 0) it is +0.09 %, which is only where the bench's framing put it. With the median over
+    :data:`BLOCK_SHIFTS` (cycle spinning; benchmarks/RESULTS_textures.md, "The block grid's placement") measured
+    −0.18 %, y 0.72° from the true highlight colour. Bounds: γ the issue's 2 %; y 1.5° (the lamps test's); the one
+    moved grid at least 10 % off, so that the capture still shows the failure the shifts guard against."""
+    import math
+
+    from reflectfit import painted
+    from reflectfit.forward import simulate
+    from reflectfit.pipeline import texture as T
+    from reflectfit.sensors import default_camera
+    from reflectfit.spectra import GRID_NM
+    from reflectfit.spectral import common as sc
+
+    tex, _ = painted.painted_texture("four", ["orange", "purplish blue", "foliage", "yellow"], size=(512, 256))
+    truth = painted.textured_params(tmp_path / "truth.exr", tex, illuminant="A")
+    cam = default_camera()
+    cap, _, info = simulate(SCENE, cam, truth, spp=256, seed=0, full_well=8000, read_noise=3)
+    y_true = sc.band_matrix(cam) @ truth.illuminant(GRID_NM)
+    shifts = T.BLOCK_SHIFTS
+    assert len(shifts) > 1 and (0, 0) in shifts and (4, 4) in shifts, shifts
+    monkeypatch.setattr(T, "BLOCK_SHIFTS", ((4, 4),))
+    moved = T.estimate_texture([cap], [SCENE], cam, saturation=info["saturation"], sharp_edges=False)
+    monkeypatch.setattr(T, "BLOCK_SHIFTS", shifts)
+    est = T.estimate_texture([cap], [SCENE], cam, saturation=info["saturation"], sharp_edges=False)
+    y = np.asarray(est.diagnostics["band_values_y"])
+    y_angle = math.degrees(math.acos(min(1.0, float(y @ y_true / np.linalg.norm(y) / np.linalg.norm(y_true)))))
+    err_moved, err = moved.params.gamma / truth.gamma - 1, est.params.gamma / truth.gamma - 1
+    print(f"one grid at (4, 4): γ {100 * err_moved:+.2f} %; shifts: γ {100 * err:+.2f} %, y {y_angle:.2f}°")
+    assert abs(err_moved) > 0.10, err_moved
+    assert len(est.diagnostics["highlight_regions"]["gamma_block_shifts"]) == len(shifts)
+    assert abs(err) <= 0.02, err
+    assert y_angle <= 1.5, y_angle
+
+
+@pytest.mark.slow
 def test_level_fit_does_not_decide_on_a_smooth_blend(tmp_path, monkeypatch):
     """The held-out case four-smooth-2 (four colours, one of them grey, blended, the highlight on the blend) at
     128×96: the level fit's constant bodies are biased on a blend, so that by its own bodies the body under the

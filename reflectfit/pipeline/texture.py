@@ -580,15 +580,16 @@ def _median_grid_fit(fits):
 
 
 def _grids_at(fit, fits, chosen, gamma, n):
-    """Every grid's fit solved again at ``gamma`` (its segments and last weights) and y their mean; the bodies,
-    residual and weights of the ``chosen`` one given that y: (x per pixel, y, residual, B, segments, weights for
-    the next fit, noise model). ``fit.D`` is left at the chosen grid's offsets."""
+    """Every grid's fit solved again at ``gamma`` (its segments and last weights) and y their median per band (as
+    γ is: a grid whose own fit lost the lobe has weights that misplace it, and its y would pull a mean); the
+    bodies, residual and weights of the ``chosen`` one given that y: (x per pixel, y, residual, B, segments,
+    weights for the next fit, noise model). ``fit.D`` is left at the chosen grid's offsets."""
     B = fit.B(gamma, n)
     ys = []
     for f in fits:
         fit.D = f.D
         ys.append(_segment_solve(fit.A, B, fit.M, f.seg, f.w_fit, fit.D)[1])
-    y = np.mean(ys, axis=0)
+    y = np.median(ys, axis=0)
     fit.D = chosen.D
     xs, _, r, _ = _segment_solve(fit.A, B, fit.M, chosen.seg, chosen.w_fit, fit.D, y=y)
     return xs, y, r, B, chosen.seg, chosen.w, chosen.noise
