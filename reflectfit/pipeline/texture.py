@@ -17,8 +17,9 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    first fit each block is further cut by body colour (step 3), so that a segment holds one colour. Each segment
    s has its own body band values x_s; y, γ (and n) are shared. The affine bodies take a share of the lobe that
    depends on where the block edges cross it, so the fit is made on every shift of the block grid in
-   :data:`BLOCK_SHIFTS` (cycle spinning) and the median γ kept, with the fit of the shift nearest it solved again
-   at that γ; the body colours of step 3 are found once from that consensus and cut every grid alike.
+   :data:`BLOCK_SHIFTS` (cycle spinning) and the median γ kept; every grid is solved again at that γ, y is their
+   median per band, and the fit of the shift nearest the median γ gives the bodies, segments and weights that
+   follow; the body colours of step 3 are found once from that consensus and cut every grid alike.
 2. **variable projection** — for fixed (γ, n) the model is linear in (x_s, y) for each band; x_s are eliminated in
    closed form (Schur complement: y_k = [Σ B m − Σ_s (Σ_s AB)(Σ_s Am)/Σ_s A²] / [Σ B² − Σ_s (Σ_s AB)²/Σ_s A²]) and
    the projected residual is minimised over log γ (a grid, then a bounded scalar search), and over (log γ, n)
@@ -162,10 +163,10 @@ __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "d
 BLOCK_PX = 8
 #: Shifts (rows, columns; pixels) of the block grid whose fits are combined (cycle spinning, Coifman & Donoho 1995):
 #: the affine bodies of the blocks take a share of the lobe that depends on where the grid's edges cross it, so one
-#: grid's γ depends on the grid's placement — on smooth blends under CIE A by −4.6 … +5.2 % between the four shifts,
-#: and a sharp boundary on a grid edge near the highlight can lose the lobe (−51 %). The geometric stage fits every
-#: shift and keeps the median γ (benchmarks/RESULTS_textures.md, "The block grid's placement"); ``((0, 0),)`` is one
-#: grid.
+#: grid's γ depends on the grid's placement — on a smooth blend under CIE A by up to 9.6 points between shifts of
+#: the same capture (two-smooth), and a sharp boundary near the highlight can lose the lobe (four-sharp: the block
+#: fit −51 %). The geometric stage fits every shift and keeps the median γ (benchmarks/RESULTS_textures.md, "The
+#: block grid's placement"); ``((0, 0),)`` is one grid, the code before.
 BLOCK_SHIFTS = ((0, 0), (0, BLOCK_PX // 2), (BLOCK_PX // 2, 0), (BLOCK_PX // 2, BLOCK_PX // 2))
 #: Whether each segment's body values may vary linearly over it (a colour gradient) rather than be constant.
 AFFINE = True
