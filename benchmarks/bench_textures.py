@@ -389,8 +389,16 @@ def main(argv=None):
                     help="also print rows for the edges made from the same classical texture in each way of "
                          "keeping its size: fitted on that raster (factor 1), or fitted on a 2x finer one and "
                          "area-averaged onto it, or least-squares projected onto its bilinear field; their time column is the edges alone")
+    ap.add_argument("--one-grid", action="store_true",
+                    help="fit the highlight on the block grid at (0, 0) only, not on the shifts of "
+                         "reflectfit.pipeline.texture.BLOCK_SHIFTS (the code before cycle spinning, for comparison)")
     args = ap.parse_args(argv)
     import reflectfit  # noqa: F401
+
+    if args.one_grid:
+        from reflectfit.pipeline import texture
+
+        texture.BLOCK_SHIFTS = ((0, 0),)
 
     cases = CASES[:2] if args.quick else CASES
     if args.cases:
