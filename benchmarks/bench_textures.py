@@ -234,13 +234,31 @@ def own_floor_deg(spec):
     return sc.spectral_angle_deg(est.spectrum.values, E)
 
 
+def capture(name, pattern, colours, softness, tmp, *, scene_name="painted_sphere.xml", illuminant="D65", spp=256,
+            seed=0, camera=None):
+    """The bench's capture of one case: the painted texture (512×256 texels), the truth (its reflectance written
+    under ``tmp``, lit by :func:`probe_lamp` of ``illuminant``) and its simulated capture (full well 8000 e⁻, read
+    noise 3 e⁻, ``spp`` samples per pixel, noise ``seed``) through ``camera`` (default: the default camera).
+    Returns (scene path, texture, truth ModelParams, capture (H, W, K), simulate's info)."""
+    from reflectfit import painted
+    from reflectfit.forward import simulate
+    from reflectfit.sensors import default_camera
+
+    scene = REPO / "scenes" / scene_name
+    tex, _ = painted.painted_texture(pattern, colours, size=(512, 256), softness=softness)
+    truth = painted.textured_params(tmp / f"{name}_truth.exr", tex, illuminant=probe_lamp(illuminant))
+    cap, _, info = simulate(scene, camera or default_camera(), truth, spp=spp, seed=seed, full_well=8000,
+                            read_noise=3)
+    return scene, tex, truth, cap, info
+
+
 def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False, refine=False, classical=False,
              texture_size=None, edge_variants=False, scene_name="painted_sphere.xml", command_path=False, save=None,
              illuminant="D65"):
     """The metrics of one case for the free texture, and (``materials``) for the texture regularised towards the
     true number of colours (the same estimate, then ``apply_materials``): a list of one or two dicts."""
     from reflectfit import painted
-    from reflectfit.forward import illuminant_for, load_scene, render_bands, simulate
+    from reflectfit.forward import illuminant_for, load_scene, render_bands
     from reflectfit.pipeline.texture import estimate_texture
     from reflectfit.pipeline.texture_materials import apply_materials
     from reflectfit.sensors import default_camera
@@ -248,10 +266,8 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
     from reflectfit.spectral import common as sc
 
     cam = default_camera()
-    scene = REPO / "scenes" / scene_name
-    tex, _ = painted.painted_texture(pattern, colours, size=(512, 256), softness=softness)
-    truth = painted.textured_params(tmp / f"{name}_truth.exr", tex, illuminant=probe_lamp(illuminant))
-    cap, _, info = simulate(scene, cam, truth, spp=spp, seed=0, full_well=8000, read_noise=3)
+    scene, tex, truth, cap, info = capture(name, pattern, colours, softness, tmp, scene_name=scene_name,
+                                           illuminant=illuminant, spp=spp, camera=cam)
     if save is not None:
         from reflectfit.params import write_params
         from reflectfit.sensors import write_exr

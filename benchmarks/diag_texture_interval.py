@@ -37,8 +37,6 @@ def main(argv=None):
     argv = sys.argv[1:] if argv is None else argv
     import bench_textures as bt
     import reflectfit.spectral.illuminant as I
-    from reflectfit import painted
-    from reflectfit.forward import simulate
     from reflectfit.pipeline.texture import estimate_texture
     from reflectfit.sensors import default_camera
     from reflectfit.spectra import GRID_NM, named_illuminant
@@ -55,13 +53,11 @@ def main(argv=None):
         tmp = Path(tmp)
         for lamp in lamps:
             for case in [c for c in bt.CASES if only is None or c[0] in only]:
-                name, pattern, colours, softness = case[:4]
-                scene = REPO / "scenes" / (case[5] if len(case) > 5 else "painted_sphere.xml")
-                tex, _ = painted.painted_texture(pattern, colours, size=(512, 256), softness=softness)
+                name = case[0]
                 L = bt.probe_lamp(lamp)
-                truth = painted.textured_params(tmp / f"{name}_truth.exr", tex, illuminant=L)
-                spp = 1024 if lamp.startswith("led") else 256
-                cap, _, info = simulate(scene, cam, truth, spp=spp, seed=0, full_well=8000, read_noise=3)
+                scene, _, truth, cap, info = bt.capture(
+                    *case[:4], tmp, scene_name=case[5] if len(case) > 5 else "painted_sphere.xml",
+                    illuminant=lamp, spp=1024 if lamp.startswith("led") else 256, camera=cam)
                 seen.clear()
                 estimate_texture([cap], [scene], cam, saturation=info["saturation"], sharp_edges=False)
                 if not seen:

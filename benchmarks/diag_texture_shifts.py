@@ -37,8 +37,6 @@ def main(argv=None):
     import bench_textures as bt
     import reflectfit.pipeline.texture as T
     import reflectfit.spectral.illuminant as I
-    from reflectfit import painted
-    from reflectfit.forward import simulate
     from reflectfit.sensors import default_camera
     from reflectfit.spectra import GRID_NM, named_illuminant
     from reflectfit.spectral import common as sc
@@ -64,11 +62,10 @@ def main(argv=None):
             spp = 1024 if lamp.startswith("led") else 256
             for seed in seeds:
                 for case in [c for c in bt.CASES if only is None or c[0] in only]:
-                    name, pattern, colours, softness = case[:4]
-                    scene = REPO / "scenes" / (case[5] if len(case) > 5 else "painted_sphere.xml")
-                    tex, _ = painted.painted_texture(pattern, colours, size=(512, 256), softness=softness)
-                    truth = painted.textured_params(tmp / f"{name}_truth.exr", tex, illuminant=L)
-                    cap, _, info = simulate(scene, cam, truth, spp=spp, seed=seed, full_well=8000, read_noise=3)
+                    name = case[0]
+                    scene, _, truth, cap, info = bt.capture(
+                        *case[:4], tmp, scene_name=case[5] if len(case) > 5 else "painted_sphere.xml",
+                        illuminant=lamp, spp=spp, seed=seed, camera=cam)
                     out = {}
                     for label, sh in (("one", ((0, 0),)), ("shifts", shifts)):
                         T.BLOCK_SHIFTS = sh
