@@ -257,13 +257,9 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
              illuminant="D65"):
     """The metrics of one case for the free texture, and (``materials``) for the texture regularised towards the
     true number of colours (the same estimate, then ``apply_materials``): a list of one or two dicts."""
-    from reflectfit import painted
-    from reflectfit.forward import illuminant_for, load_scene, render_bands
     from reflectfit.pipeline.texture import estimate_texture
     from reflectfit.pipeline.texture_materials import apply_materials
     from reflectfit.sensors import default_camera
-    from reflectfit.spectra import GRID_NM, named_illuminant
-    from reflectfit.spectral import common as sc
 
     cam = default_camera()
     scene, tex, truth, cap, info = capture(name, pattern, colours, softness, tmp, scene_name=scene_name,
@@ -313,9 +309,24 @@ def run_case(name, pattern, colours, softness, tmp, *, spp=256, materials=False,
         r = _refined(est, cap, cam)
         variants.append(("refined" if r.refinement.accepted else "refined (rejected)", r, r.refinement.seconds))
 
-    moved = tmp / "moved.xml"
-    moved.write_text(_moved(scene.read_text()))
-    views = (("new view+light", moved, None), ("new illuminant A", scene, "A"))
+    return score(name, pattern, colours, softness, tmp, scene, cam, truth, tex, variants, decision=decision)
+
+
+def score(name, pattern, colours, softness, tmp, scene, cam, truth, tex, variants, *, decision=None, moved=None,
+          new_illuminant="A"):
+    """The bench's metrics of estimates of one case (``variants``: (label, estimate, seconds), an estimate having
+    ``params`` and ``diagnostics``): γ error, E angle, per-texel ΔE00 under D65 (fully seen texels wholly inside one
+    region, one global scale), renders against the truth in the ``moved`` scene (default: :func:`_moved` of
+    ``scene``) and in the capture view under ``new_illuminant``; a list of dicts, one per variant."""
+    from reflectfit import painted
+    from reflectfit.forward import illuminant_for, load_scene, render_bands
+    from reflectfit.spectra import GRID_NM, named_illuminant
+    from reflectfit.spectral import common as sc
+
+    if moved is None:
+        moved = tmp / "moved.xml"
+        moved.write_text(_moved(scene.read_text()))
+    views = (("new view+light", moved, None), ("new illuminant A", scene, new_illuminant))
 
     def E_for(params, ill):
         return params.illuminant if ill is None else illuminant_for(params, named_illuminant(ill))

@@ -23,7 +23,7 @@ __all__ = ["painted_texture", "colourchecker_spectra", "textured_params", "texel
 #: directions to the light and to the camera): patterns put boundaries through it.
 HIGHLIGHT_UV = (0.7905, 0.4343)
 PATTERNS = ("two", "four", "stripes", "disc", "checker", "lines", "gradient", "three", "mottle", "mottle-b",
-            "mottle-c")
+            "mottle-c", "cells")
 #: Patterns whose colour is a blend everywhere (no texel lies wholly inside one region): compare every texel.
 BLENDED_PATTERNS = ("gradient", "mottle", "mottle-b", "mottle-c")
 #: "checker": squares of (360/CHECKER_SQUARES[0])° of azimuth × (180/CHECKER_SQUARES[1])° of polar angle
@@ -37,6 +37,9 @@ LINE_WIDTH_V, LINE_PERIOD_V = 0.011, 0.055
 #: "mottle-c" are the same kind of field with other seeds (MOTTLE_SEEDS).
 MOTTLE_WAVES = 12
 MOTTLE_SEEDS = {"mottle": 2026, "mottle-b": 4711, "mottle-c": 9157}
+#: "cells": a Voronoi tiling of CELLS_SITES random sites (equal-arc distance, wrapped in u; seed CELLS_SEED), site i
+#: painted with colour i mod 4 — irregular patches with junctions anywhere, placed without regard to the highlight.
+CELLS_SITES, CELLS_SEED = 40, 5077
 
 
 def _mottle_field(u, v, seed):
@@ -100,6 +103,14 @@ def _region_weights(pattern, u, v, softness):
         # softness: the field's width of the blend (0 → 0.5); a blend everywhere, sharp nowhere
         a = 0.5 + 0.5 * np.tanh(_mottle_field(u, v, MOTTLE_SEEDS[pattern]) / (softness if softness > 0 else 0.5))
         return np.stack([1 - a, a], axis=-1)
+    if pattern == "cells":
+        if softness > 0:
+            raise ValueError("pattern 'cells' is sharp only (softness 0)")
+        rng = np.random.default_rng(CELLS_SEED)
+        su, sv = rng.uniform(0.0, 1.0, CELLS_SITES), rng.uniform(0.05, 0.95, CELLS_SITES)
+        du = np.abs(np.mod(u[..., None] - su + 0.5, 1.0) - 0.5) * 2.0
+        k = np.argmin(du ** 2 + (v[..., None] - sv) ** 2, axis=-1) % 4
+        return (k[..., None] == np.arange(4)).astype(float)
     if pattern in ("checker", "three"):
         if softness > 0:
             raise ValueError(f"pattern {pattern!r} is sharp only (softness 0)")
@@ -119,14 +130,14 @@ def painted_texture(pattern, colours, *, size=(512, 256), softness=0.0, waveleng
 
     Parameters
     ----------
-    pattern : {"two", "four", "stripes", "disc", "checker", "lines", "gradient", "three", "mottle"}
+    pattern : {"two", "four", "stripes", "disc", "checker", "lines", "gradient", "three", "mottle", "cells"}
         Region layout in UV; boundaries pass through :data:`HIGHLIGHT_UV` ("checker": a 12 × 6 checkerboard of
         three colours; "lines": thin lines of constant v on a background; "gradient": a linear blend in v over
         the whole object; "three": three 120° sectors meeting at the highlight; "mottle": a smooth random field
-        blending two colours everywhere).
+        blending two colours everywhere; "cells": irregular Voronoi patches of four colours, placed anywhere).
     colours : sequence of str
         ColorChecker patch names (or TCS/VS sample names), one per region (2 for "two"/"disc"/"lines"/"gradient"/
-        "mottle", 3 for "checker"/"three", 4 for "four"/"stripes"; "lines": background, then lines).
+        "mottle", 3 for "checker"/"three", 4 for "four"/"stripes"/"cells"; "lines": background, then lines).
     size : (int, int)
         Texture width and height (texels).
     softness : float
