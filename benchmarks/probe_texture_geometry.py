@@ -113,15 +113,13 @@ def _scene_text(light):
     return out
 
 
-def run(c, tmp, *, timeout=900):
+def make_capture(c, tmp):
+    """Case ``c``'s capture, written under ``tmp/case<k>/`` with its scene, the moved scene and the camera CSV.
+    Returns a dict: dir, cam, scene, moved, lamp, tex, truth, cap, info."""
     import bench_textures as bt
     from reflectfit import painted
     from reflectfit.forward import simulate
-    from reflectfit.params import read_params
     from reflectfit.sensors import write_exr
-    from reflectfit.spectra import GRID_NM, named_illuminant
-    from reflectfit.spectral import common as sc
-    from reflectfit.spectral.illuminant import estimate_illuminant
 
     cam = camera(c["camera"])
     d = tmp / f"case{c['case']}"
@@ -142,6 +140,21 @@ def run(c, tmp, *, timeout=900):
     cap, _, info = simulate(scene, cam, truth, spp=spp, seed=c["case"], full_well=8000, read_noise=3)
     write_exr(d / "capture.exr", cap, cam.band_names)
     cam.to_csv(d / "camera.csv")
+    return {"dir": d, "cam": cam, "scene": scene, "moved": moved, "lamp": lamp, "tex": tex, "truth": truth,
+            "cap": cap, "info": info}
+
+
+def run(c, tmp, *, timeout=900):
+    """Case ``c`` through the command line (:func:`make_capture`, then ``reflectfit estimate``), scored."""
+    import bench_textures as bt
+    from reflectfit.params import read_params
+    from reflectfit.spectra import GRID_NM, named_illuminant
+    from reflectfit.spectral import common as sc
+    from reflectfit.spectral.illuminant import estimate_illuminant
+
+    m = make_capture(c, tmp)
+    d, cam, scene, moved, lamp, tex, truth, info = (m[k] for k in ("dir", "cam", "scene", "moved", "lamp", "tex",
+                                                                   "truth", "info"))
     out = d / "fit"
     cmd = [sys.executable, "-m", "reflectfit", "estimate", str(d / "capture.exr"), "--scene", str(scene),
            "--camera", str(d / "camera.csv"), "--saturation", repr(float(info["saturation"])), "--out", str(out)]
@@ -180,8 +193,9 @@ def main(argv=None):
     import reflectfit  # noqa: F401
 
     print("| case | pattern (softness) | γ | β | lamp | camera | decision | γ err % | E angle ° (floor) | texels | "
-          "ΔE00 median / p95 | new view+light % | new illuminant % | estimate s | warnings |")
-    print("|---" * 15 + "|")
+          "ΔE00 median / p95 | new view+light % | new view+light, seen surface % | new illuminant % | estimate s | "
+          "warnings |")
+    print("|---" * 16 + "|")
     with tempfile.TemporaryDirectory() as t:
         base = Path(args.out) if args.out else Path(t)
         for k in range(args.start, args.start + args.n):
@@ -189,12 +203,12 @@ def main(argv=None):
             r = run(c, base)
             if "error" in r:
                 print(f"| {k} | {c['pattern']} | {c['gamma']:.3f} | {c['beta']:.2f} | {c['lamp']} | {c['camera']} | "
-                      f"**error**: {r['error']} |" + " — |" * 8, flush=True)
+                      f"**error**: {r['error']} |" + " — |" * 9, flush=True)
             else:
                 print(f"| {k} | {c['pattern']} ({c['softness']:g}) | {c['gamma']:.3f} | {c['beta']:.2f} | "
                       f"{c['lamp']} | {c['camera']} | {r['decision']} | {r['gamma_err_pct']:+.2f} | "
                       f"{r['E_angle_deg']:.2f} ({r['floor_deg']:.2f}) | {r['texels']} | {r['dE_median']:.2f} / "
-                      f"{r['dE_p95']:.2f} | {r['new_view_pct']:.2f} | {r['new_illuminant_pct']:.2f} | "
+                      f"{r['dE_p95']:.2f} | {r['new_view_pct']:.2f} | {r['new_view_seen_pct']:.2f} | {r['new_illuminant_pct']:.2f} | "
                       f"{r['seconds']:.1f} | {len(r['warnings'])}: {' / '.join(r['warnings'])[:300]} |", flush=True)
             if args.json:
                 with open(args.json, "a") as f:
