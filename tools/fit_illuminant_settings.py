@@ -16,8 +16,9 @@ absent, so that adding it is a change the search must accept); ``--stage correct
 amplitude and length scale, ``--stage scales`` the hyperprior on its amplitude; with ``--guard`` they compare
 lamp kinds (see their docstrings).  ``--stage interval`` calibrates the posterior draws (not the estimate);
 ``--stage envelope`` compares the Planckian (and daylight) candidates' short-wavelength envelope variant with none.
+``--stage smooth-lengths`` compares hyperpriors on the ``smooth`` candidate's length scale with the single length.
 
-Usage: ``PYTHONPATH=. python tools/fit_illuminant_settings.py [--lamps N] [--stage gp|family|correction|scales|interval|envelope]``
+Usage: ``PYTHONPATH=. python tools/fit_illuminant_settings.py [--lamps N] [--stage gp|family|correction|scales|interval|envelope|smooth-lengths]``
 """
 
 import argparse
@@ -76,14 +77,16 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--lamps", type=int, default=20, help="measured held-in lamps (and half as many of each "
                     "synthetic kind)")
-    ap.add_argument("--stage", choices=("gp", "family", "correction", "scales", "interval", "envelope"), default="gp",
+    ap.add_argument("--stage", choices=("gp", "family", "correction", "scales", "interval", "envelope",
+                                        "smooth-lengths"), default="gp",
                     help="gp: the smooth candidate's and the correction's settings (default); family: the families' "
                     "prior log-weights (settings.FAMILY_LOG_PRIOR), the GP settings as shipped; correction: the "
                     "correction's amplitude and length scale on a grid, criterion and guard as the family stage's; "
                     "scales: the correction amplitude's hyperprior (settings.CORRECTION_SCALES); interval: the "
                     "calibration of the posterior draws (settings.INTERVAL_TEMPERATURE, INTERVAL_INFLATION(_MEASURED), "
                     "INTERVAL_BY_GROUP); envelope: the "
-                    "short-wavelength envelope variant (settings.ENVELOPE_FAMILIES, ENVELOPE_EDGE_NM)")
+                    "short-wavelength envelope variant (settings.ENVELOPE_FAMILIES, ENVELOPE_EDGE_NM); smooth-lengths: the "
+                    "smooth candidate's length-scale hyperprior (settings.SMOOTH_LENGTH_SCALES)")
     ap.add_argument("--daylights", type=int, default=0, help="also CIE daylights of random CCT (4000–10000 K) among "
                     "the held-in lamps")
     ap.add_argument("--guard", type=float, default=None, help="family stage: criterion the mean over lamp kinds, "
@@ -113,6 +116,8 @@ def main():
         return envelope_stage(lamps, cams, guard=args.guard, workers=args.workers)
     if args.stage == "correction":
         return correction_stage(lamps, cams, guard=args.guard, workers=args.workers)
+    if args.stage == "smooth-lengths":
+        return smooth_lengths_stage(lamps, cams, guard=args.guard, workers=args.workers)
 
     seen = {}
 
@@ -263,6 +268,48 @@ def _errors(lamp, cam):
         est = estimate_illuminant(A @ e, cam, n_samples=0)
     est = est.spectrum.values
     return (sc.white_point_delta_e00(est, e), sc.smoothed_angle_deg(est, e), sc.spectral_angle_deg(est, e))
+
+
+def _smooth_lengths_lamp(task):
+    """White ΔE00, smoothed and plain angle, and the minimum-curvature baseline's white ΔE00, of one held-in lamp's
+    estimate with the smooth candidate's length-scale hyperprior ``scales``."""
+    from reflectfit.spectral.illuminant.smooth import minimum_curvature
+
+    lamp, cam, scales = task
+    settings.SMOOTH_LENGTH_SCALES = scales
+    base = minimum_curvature(sc.band_matrix(cam), sc.band_matrix(cam) @ lamp[1])
+    return _errors(lamp, cam) + (sc.white_point_delta_e00(base, lamp[1]),)
+
+
+#: ``--stage smooth-lengths``'s options (settings.SMOOTH_LENGTH_SCALES); the first, one length, is the start.
+SMOOTH_LENGTH_OPTIONS = ((1.0,), (0.5, 1.0), (1 / 3, 1.0), (0.5, 1.0, 2.0), (1 / 3, 0.5, 1.0))
+
+
+def smooth_lengths_stage(lamps, cams, guard=None, workers=1):
+    """The ``smooth`` candidate's length-scale hyperprior against one length (the start), criterion and guard as
+    the scales stage's; also the count of lamps whose white point is worse than the minimum-curvature baseline's
+    by more than 0.3 ΔE00 (issue 7's "never" target), per kind."""
+    kinds = np.array([_kind(n, m) for n, _, m in lamps])
+    pmap = _pool_map(workers)
+    print("\n| length factors | lengths nm | criterion | " + " | ".join(f"{k} mean / 90th" for k in sorted(set(kinds)))
+          + " | worse than baseline by > 0.3 (" + ", ".join(sorted(set(kinds))) + ") | median angle ° (smooth kinds) |")
+    print("|---|---|---:|" + "---|" * len(set(kinds)) + "---|---:|")
+    results = {}
+    for scales in SMOOTH_LENGTH_OPTIONS:
+        rows = np.array(pmap(_smooth_lengths_lamp, [(lamp, cams[i % len(cams)][0], scales)
+                                                    for i, lamp in enumerate(lamps)]))
+        crit, per = _kind_table(rows, kinds)
+        results[scales] = (crit, per)
+        worse = rows[:, 0] - rows[:, 3] > 0.3
+        smooth = np.isin(kinds, ("smooth", "daylight"))
+        print(f"| {', '.join(f'{x:.3g}' for x in scales)} | "
+              f"{', '.join(f'{settings.SMOOTH_LENGTH_NM * x:.0f}' for x in scales)} | {crit:.3f} | "
+              + " | ".join(f"{a:.3f} / {b:.3f}" for a, b in per.values())
+              + " | " + ", ".join(str(int(worse[kinds == k].sum())) for k in sorted(set(kinds)))
+              + f" | {np.median(rows[smooth, 2]):.2f} |", flush=True)
+    settings.SMOOTH_LENGTH_SCALES = SMOOTH_LENGTH_OPTIONS[0]
+    best, crit0 = _choose(results, SMOOTH_LENGTH_OPTIONS[0], guard), results[SMOOTH_LENGTH_OPTIONS[0]][0]
+    print(f"\nchosen: SMOOTH_LENGTH_SCALES = {best} (criterion {results[best][0]:.3f}; one length {crit0:.3f})")
 
 
 def _kind_table(rows, kinds):

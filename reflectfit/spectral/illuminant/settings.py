@@ -8,7 +8,7 @@ lamps drawn with a training seed different from the benchmark's — by ``tools/f
 cameras, over a grid).  Its output is recorded in ``benchmarks/RESULTS_generalisation.md``.
 """
 
-__all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "CORRECTION_AMPLITUDE", "CORRECTION_LENGTH_NM",
+__all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "SMOOTH_LENGTH_SCALES", "CORRECTION_AMPLITUDE", "CORRECTION_LENGTH_NM",
            "CORRECTION_SCALES", "CORRECTION_SCALED_FAMILIES", "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM",
            "PHOSPHOR_COMPONENTS", "FAMILY_LOG_PRIOR", "INTERVAL_TEMPERATURE", "INTERVAL_INFLATION",
            "INTERVAL_INFLATION_MEASURED", "INTERVAL_GROUPS", "INTERVAL_BY_GROUP", "interval_calibration",
@@ -19,6 +19,10 @@ __all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "CORRECTION_AMPLITUDE", "CORR
 #: squared-exponential length scale (nm).
 SMOOTH_AMPLITUDE = 1.0
 SMOOTH_LENGTH_NM = 120.0
+#: A hyperprior on the ``smooth`` candidate's length scale, marginalised by summation as the correction's amplitude
+#: is (:data:`CORRECTION_SCALES`): one candidate per factor f, length ``SMOOTH_LENGTH_NM`` × f, prior weight 1 / n.
+#: (1,) is the single length.
+SMOOTH_LENGTH_SCALES = (1.0,)
 
 #: Gaussian-process prior of the multiplicative correction exp(f) that every parametric or measured
 #: candidate carries (f in natural-log units; length scale in nm).  ``--stage correction --guard 0.05`` (amplitude

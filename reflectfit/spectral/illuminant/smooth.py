@@ -25,13 +25,21 @@ __all__ = ["candidates", "minimum_curvature"]
 
 
 def candidates(A, s, sigma, **_):
-    """The smooth candidate (list of one :class:`Candidate`, no shape parameters)."""
+    """The smooth candidate: a list of one :class:`Candidate` (no shape parameters), or one per length scale of
+    the hyperprior :data:`~.settings.SMOOTH_LENGTH_SCALES`, each with prior weight 1 / n."""
     ones = np.ones(GRID_NM.size)
-    return [Candidate(family="smooth", label="smooth (Gaussian process on ln E)", shape=lambda x: ones,
-                      x0=[np.zeros(0)], lower=np.zeros(0), upper=np.zeros(0),
-                      correction=gp_basis(settings.SMOOTH_AMPLITUDE, settings.SMOOTH_LENGTH_NM),
-                      describe=lambda x: {"amplitude": settings.SMOOTH_AMPLITUDE,
-                                          "length_nm": settings.SMOOTH_LENGTH_NM})]
+    scales = tuple(settings.SMOOTH_LENGTH_SCALES)
+    out = []
+    for f in scales:
+        length = settings.SMOOTH_LENGTH_NM * f
+        out.append(Candidate(family="smooth", label="smooth (Gaussian process on ln E)" + (
+                                 "" if len(scales) == 1 else f", length {length:g} nm"),
+                             shape=lambda x: ones, x0=[np.zeros(0)], lower=np.zeros(0), upper=np.zeros(0),
+                             correction=gp_basis(settings.SMOOTH_AMPLITUDE, length),
+                             log_prior=-float(np.log(len(scales))),
+                             describe=lambda x, length=length: {"amplitude": settings.SMOOTH_AMPLITUDE,
+                                                                "length_nm": length}))
+    return out
 
 
 def minimum_curvature(A, s):
