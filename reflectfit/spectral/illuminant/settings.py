@@ -21,7 +21,11 @@ SMOOTH_AMPLITUDE = 1.0
 SMOOTH_LENGTH_NM = 120.0
 #: A hyperprior on the ``smooth`` candidate's length scale, marginalised by summation as the correction's amplitude
 #: is (:data:`CORRECTION_SCALES`): one candidate per factor f, length ``SMOOTH_LENGTH_NM`` × f, prior weight 1 / n.
-#: (1,) is the single length.
+#: (1,) is the single length, and stays: ``tools/fit_illuminant_settings.py --stage smooth-lengths --lamps 140
+#: --daylights 20 --guard 0.05`` (lengths 60+120, 40+120, 60+120+240, 40+60+120 nm) refused every option — the
+#: measured lamps' mean white ΔE00 falls (1.804 → 1.646–1.694) but the LEDs' rises (1.027 → 1.067–1.302) or the
+#: synthetic smooth lamps' (0.063 → 0.068–0.077), past the guard; no option changes the count of held-in lamps worse
+#: than the minimum-curvature baseline by more than 0.3 (22 → 21–22) (benchmarks/RESULTS_generalisation.md).
 SMOOTH_LENGTH_SCALES = (1.0,)
 
 #: Gaussian-process prior of the multiplicative correction exp(f) that every parametric or measured
