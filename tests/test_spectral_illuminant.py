@@ -190,3 +190,21 @@ def test_a_planckian_is_not_pulled_by_a_family_pinned_at_its_range():
     assert sc.spectral_angle_deg(est.spectrum.values, E) < 0.35
     daylight = sum(p for label, p in est.posterior if label == "daylight")
     assert daylight < 0.08, est.posterior[:4]
+
+
+def test_smooth_length_hyperprior_gives_one_candidate_per_length(camera, A, monkeypatch):
+    """settings.SMOOTH_LENGTH_SCALES (tried by ``--stage smooth-lengths``, kept at (1,)): one smooth candidate per
+    length, each with prior 1/n, so the family's prior mass is the same; with (1,) one candidate at
+    SMOOTH_LENGTH_NM with prior 1, the estimator as before."""
+    from reflectfit.spectral.illuminant import settings, smooth
+
+    s = A @ _truth("D65")
+    (one,) = smooth.candidates(A, s, None)
+    assert one.log_prior == 0.0 and one.describe(None)["length_nm"] == settings.SMOOTH_LENGTH_NM
+    monkeypatch.setattr(settings, "SMOOTH_LENGTH_SCALES", (0.5, 1.0))
+    two = smooth.candidates(A, s, None)
+    assert [c.describe(None)["length_nm"] for c in two] == [0.5 * settings.SMOOTH_LENGTH_NM,
+                                                            settings.SMOOTH_LENGTH_NM]
+    assert np.allclose(np.logaddexp.reduce([c.log_prior for c in two]), 0.0)
+    assert two[0].correction.shape != two[1].correction.shape or not np.allclose(two[0].correction,
+                                                                                 two[1].correction)

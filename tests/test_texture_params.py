@@ -90,3 +90,18 @@ def test_missing_texture_file_is_one_line_error(tmp_path):
     (tmp_path / "tex" / "reflectance.exr").unlink()
     r = run_cli("render", params, "--scene", _small_scene(tmp_path), "--out", tmp_path / "x.exr", "--spp", 1)
     assert_one_line_error(r, "reflectance.exr", "not found")
+
+
+def test_cells_pattern_paints_four_colours_in_patches():
+    """The benchmarks' "cells" pattern (painted.py): every texel one of four colours (sharp), each colour on a
+    share of the surface, in patches (most texels' neighbours share their colour)."""
+    from reflectfit import painted
+
+    tex, w = painted.painted_texture("cells", ["red", "blue sky", "yellow", "neutral 5 (.70 D)"], size=(128, 64))
+    assert w.shape == (64, 128, 4) and np.allclose(w.sum(-1), 1.0) and set(np.unique(w)) == {0.0, 1.0}
+    k = np.argmax(w, axis=-1)
+    shares = np.bincount(k.ravel(), minlength=4) / k.size
+    assert shares.min() > 0.05
+    assert np.mean(k[:, 1:] == k[:, :-1]) > 0.9
+    with pytest.raises(ValueError, match="sharp only"):
+        painted.painted_texture("cells", ["red"] * 4, size=(16, 8), softness=0.1)
