@@ -196,6 +196,7 @@ def main(argv=None):
           "ΔE00 median / p95 | new view+light % | new view+light, seen surface % | new illuminant % | estimate s | "
           "warnings |")
     print("|---" * 16 + "|")
+    rows = []
     with tempfile.TemporaryDirectory() as t:
         base = Path(args.out) if args.out else Path(t)
         for k in range(args.start, args.start + args.n):
@@ -208,12 +209,33 @@ def main(argv=None):
                 print(f"| {k} | {c['pattern']} ({c['softness']:g}) | {c['gamma']:.3f} | {c['beta']:.2f} | "
                       f"{c['lamp']} | {c['camera']} | {r['decision']} | {r['gamma_err_pct']:+.2f} | "
                       f"{r['E_angle_deg']:.2f} ({r['floor_deg']:.2f}) | {r['texels']} | {r['dE_median']:.2f} / "
-                      f"{r['dE_p95']:.2f} | {r['new_view_pct']:.2f} | {r['new_view_seen_pct']:.2f} | {r['new_illuminant_pct']:.2f} | "
+                      f"{r['dE_p95']:.2f} | {r['new_view_pct']:.2f} | {r['new_view_seen_pct']:.2f} | "
+                      f"{r['new_illuminant_pct']:.2f} | "
                       f"{r['seconds']:.1f} | {len(r['warnings'])}: {' / '.join(r['warnings'])[:300]} |", flush=True)
+            rows.append(r)
             if args.json:
                 with open(args.json, "a") as f:
                     f.write(json.dumps({k2: v for k2, v in r.items() if k2 not in ("edges", "fill", "refinement")},
                                        default=str) + "\n")
+    summary(rows)
+
+
+#: The issue's targets per row (name, test): per-texel ΔE00 median ≤ 1 and p95 ≤ 3, γ within 2 %, the new view
+#: and light ≤ 2 % (on the surface the capture saw), the new illuminant ≤ 4 %, the estimate ≤ 60 s.
+TARGETS = (("ΔE00 median ≤ 1", lambda r: r["dE_median"] <= 1.0), ("ΔE00 p95 ≤ 3", lambda r: r["dE_p95"] <= 3.0),
+           ("|γ| ≤ 2 %", lambda r: abs(r["gamma_err_pct"]) <= 2.0),
+           ("new view, seen ≤ 2 %", lambda r: r["new_view_seen_pct"] <= 2.0),
+           ("new illuminant ≤ 4 %", lambda r: r["new_illuminant_pct"] <= 4.0),
+           ("estimate ≤ 60 s", lambda r: r["seconds"] <= 60.0))
+
+
+def summary(rows):
+    """Print how many rows meet each target, and all of them (a row whose command failed meets none)."""
+    ok = [r for r in rows if "error" not in r]
+    met = {name: sum(bool(test(r)) for r in ok) for name, test in TARGETS}
+    every = sum(all(test(r) for _, test in TARGETS) for r in ok)
+    print(f"\n{len(rows)} cases, {len(rows) - len(ok)} failed to run; "
+          + "; ".join(f"{name}: {n}" for name, n in met.items()) + f"; every target: {every}")
 
 
 if __name__ == "__main__":
