@@ -147,7 +147,7 @@ import numpy as np
 from ..errors import InputError
 from ..forward.scene import object_initial_guess, reference_luminance, scene_illuminant
 from ..spectra import GRID_NM, Spectrum, luminance
-from .texture_blend import fit_blend_interface
+from .texture_blend import fit_blend_interface, gamma_perpendicular
 from .texture_fill import choose_fill, fill_unseen
 
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for",
@@ -179,6 +179,9 @@ PER_BAND_NOISE = False
 WEIGHTED = False
 #: Alternations of (texels, y) after the segment fit (step 6b).
 Y_ITERATIONS = 3
+#: Whether step 6c also reports γ fitted in the band directions no body colour round the highlight takes
+#: (:func:`.texture_blend.gamma_perpendicular`; a diagnosis, not used).
+PERPENDICULAR_DIAGNOSIS = True
 #: Whether y is refitted with the body under the highlight a harmonic blend of the colours round it, where the
 #: evidence says it is one (step 6c, :mod:`.texture_blend`).
 BLEND_INTERFACE = True
@@ -1663,7 +1666,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     sel_c = [good[offsets[c]:offsets[c + 1]] for c in range(len(rows))]
     footprints = [_Footprints(g, rr[u], size) for g, rr, u in zip(geometry, rows, sel_c)]
     vs = [np.maximum(var_x[offsets[c]:offsets[c + 1]][u], 1e-300) for c, u in enumerate(sel_c)]
-    blend = None
+    blend = perp = None
     # the region fit's y (step 2c) already has each region's own body under the lobe: steps 6b and 6c, which
     # predict the body under the highlight from the texels around it for the block fit's y, are not run after it
     rigid_y = highlight_fit == "regions"
@@ -1678,6 +1681,9 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
             var_m = noise[0] * np.maximum(fit.M, 0) + noise[1]
             blend = fit_blend_interface(A[good], B[good], fit.M[good], np.maximum(var_m[good], 1e-300),
                                         pixels[good], y, groups=capture_of[good])
+            if PERPENDICULAR_DIAGNOSIS:
+                perp = gamma_perpendicular(A[good], fit.M[good], np.maximum(var_m[good], 1e-300), pixels[good], y,
+                                           lambda g: fit.B(g, n)[good], gamma)
             if blend.usable():
                 y = np.maximum(blend.y, 0.0)
                 y_log.append(y.copy())
@@ -1793,6 +1799,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         "regions": [rg.counts() for rg in regions], "captures": names, "scenes": [s.path for s in loaded],
         "model_evaluations": fit.calls,
         "blend_interface": None if blend is None else dict(blend.summary(), used=bool(blend.usable())),
+        "gamma_perpendicular": perp,
     }
     # E's 68 % interval (SPEC §3) as the uniform pipeline gives it: the estimate's calibrated posterior draws on the
     # same luminance scale; a point where E is given or assumed. A texture has no per-texel interval.

@@ -295,3 +295,72 @@ def fit_blend_interface(A, B, M, variance, positions, y0, *, groups=None, radius
     _, P, y, chi2, y_se = best
     return BlendFit(y, colours=P, chi2=chi2, chi2_one=chi_one, pixels=int(sel.sum()), lobe_share=lobe_share,
                     y_stderr=y_se, trials=trials)
+
+
+def gamma_perpendicular(A, M, variance, positions, y0, B_of, gamma, *, radius=None, interface_max=0.05,
+                        max_chi2=1.5, span=0.5):
+    """γ from the part of the highlight's pixels that no body colour round it can take (a diagnosis).
+
+    The body colours of the pixels round the highlight (within twice the window's radius, at most
+    ``interface_max`` interface) span a subspace C of the band space (its dimension P: the fewest principal
+    directions that explain them to ``max_chi2`` noise variances per value, at most K − 2). In its orthogonal
+    complement Q the body of every pixel whose colour lies in C vanishes, whatever its spatial variation, and what
+    is left is interface reflection: Qᵀ m_p = B_p(γ) Qᵀ y. So γ is fitted there with no spatial model of the body
+    (the weakness of the block, region and blend fits under a body that varies on the lobe's scale): a 1-D search
+    of ln γ within ± ``span`` of ``gamma``, Qᵀ y its least-squares value at each γ.
+
+    ``A``, ``M``, ``variance``, ``positions``: the fitted pixels' body weights, band values, noise variances and
+    image positions; ``y0`` the current y (which picks the body pixels); ``B_of(γ)`` the interface weights of those
+    pixels at γ. Returns a dict: ``gamma`` (NaN when there is no window or no complement), ``colours`` P,
+    ``perpendicular_share`` (‖Qᵀ y‖ / ‖y‖ in the whitened metric: the signal the fit rests on), ``pixels``."""
+    from scipy.optimize import minimize_scalar
+
+    radius = BLEND_RADIUS if radius is None else float(radius)
+    out = {"gamma": math.nan, "colours": 0, "perpendicular_share": math.nan, "pixels": 0}
+    B0 = B_of(gamma)
+    win = _window(B0, positions, radius)
+    if win is None:
+        return out
+    white, _ = win
+    r = np.linalg.norm(white, axis=1)
+    sel, near = r <= radius, r <= 2.0 * radius
+    x = (M[near] - B0[near, None] * y0[None, :]) / np.maximum(A[near], 1e-300)[:, None]
+    body = A[near] * np.maximum(x, 0).sum(axis=1)
+    iface = B0[near] * max(float(np.sum(y0)), 0.0)
+    ring = iface <= interface_max * np.maximum(iface + body, 1e-300)
+    K = M.shape[1]
+    if ring.sum() < 4 * K:
+        return out
+    sx = np.sqrt(variance[near][ring]) / np.maximum(A[near][ring], 1e-300)[:, None]
+    s = np.median(sx, axis=0)                                   # the band metric: the body's typical noise
+    xr = x[ring] / s
+    _, _, Vt = np.linalg.svd(xr, full_matrices=False)
+    P = None
+    for p in range(1, K - 1):
+        C = Vt[:p]
+        res = xr - (xr @ C.T) @ C
+        if np.mean((res * s / sx) ** 2) <= max_chi2:
+            P = p
+            break
+    if P is None:
+        return out
+    Q = Vt[P:]                                                  # the complement, orthonormal rows (K − P, K)
+    Ms = M[sel] / s
+    U = Ms @ Q.T                                                # (N, K − P): interface only, if C holds the body
+    Vq = (variance[sel] / s ** 2) @ (Q.T ** 2)                  # its noise (bands independent)
+    wq = 1.0 / np.maximum(Vq, 1e-300)
+    yq = Q @ (y0 / s)
+    share = float(np.linalg.norm(yq) / max(np.linalg.norm(y0 / s), 1e-300))
+    cache = {}
+
+    def cost(t):
+        if t not in cache:
+            b = B_of(math.exp(t))[sel]
+            v = np.sum(wq * b[:, None] * U, axis=0) / np.maximum(np.sum(wq * b[:, None] ** 2, axis=0), 1e-300)
+            cache[t] = float(np.sum(wq * (U - b[:, None] * v[None, :]) ** 2))
+        return cache[t]
+
+    g = math.log(gamma)
+    fit = minimize_scalar(cost, bounds=(g - span, g + span), method="bounded", options={"xatol": 1e-5})
+    out.update(gamma=float(math.exp(fit.x)), colours=int(P), perpendicular_share=share, pixels=int(sel.sum()))
+    return out
