@@ -311,7 +311,9 @@ def gamma_perpendicular(A, M, variance, positions, y0, B_of, gamma, *, radius=No
 
     ``A``, ``M``, ``variance``, ``positions``: the fitted pixels' body weights, band values, noise variances and
     image positions; ``y0`` the current y (which picks the body pixels); ``B_of(γ)`` the interface weights of those
-    pixels at γ. Returns a dict: ``gamma`` (NaN when there is no window or no complement), ``colours`` P,
+    pixels at γ. Returns a dict: ``gamma`` (NaN when there is no window or no complement), ``rel_se`` its relative
+    standard error (from the cost's curvature, scaled by ``chi2`` when above 1), ``chi2`` the fit's χ² per value,
+    ``colours`` P,
     ``perpendicular_share`` (‖Qᵀ y‖ / ‖y‖ in the whitened metric: the signal the fit rests on), ``pixels``."""
     from scipy.optimize import minimize_scalar
 
@@ -362,5 +364,11 @@ def gamma_perpendicular(A, M, variance, positions, y0, B_of, gamma, *, radius=No
 
     g = math.log(gamma)
     fit = minimize_scalar(cost, bounds=(g - span, g + span), method="bounded", options={"xatol": 1e-5})
-    out.update(gamma=float(math.exp(fit.x)), colours=int(P), perpendicular_share=share, pixels=int(sel.sum()))
+    t, h = float(fit.x), 0.01
+    c0 = cost(t)
+    curv = (cost(t + h) - 2.0 * c0 + cost(t - h)) / h ** 2
+    dof = max(U.size - U.shape[1] - 1, 1)
+    rel_se = math.sqrt(2.0 * max(c0 / dof, 1.0) / curv) if curv > 0 else math.inf
+    out.update(gamma=float(math.exp(t)), rel_se=float(rel_se), chi2=float(c0 / dof), colours=int(P),
+               perpendicular_share=share, pixels=int(sel.sum()))
     return out
