@@ -182,6 +182,8 @@ Y_ITERATIONS = 3
 #: Whether step 6c also reports γ fitted in the band directions no body colour round the highlight takes
 #: (:func:`.texture_blend.gamma_perpendicular`; a diagnosis, not used).
 PERPENDICULAR_DIAGNOSIS = True
+#: Whether that γ is combined with the texels' γ (step 6c′, one capture, block fit).
+GAMMA_PERPENDICULAR = True
 #: Whether y is refitted with the body under the highlight a harmonic blend of the colours round it, where the
 #: evidence says it is one (step 6c, :mod:`.texture_blend`).
 BLEND_INTERFACE = True
@@ -1679,11 +1681,30 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
             # (step 6b) already has their body; the blend's spatial model would replace that measurement
             capture_of = np.repeat(np.arange(len(rows)), np.diff(offsets))
             var_m = noise[0] * np.maximum(fit.M, 0) + noise[1]
-            blend = fit_blend_interface(A[good], B[good], fit.M[good], np.maximum(var_m[good], 1e-300),
-                                        pixels[good], y, groups=capture_of[good])
-            if PERPENDICULAR_DIAGNOSIS:
+            if PERPENDICULAR_DIAGNOSIS or GAMMA_PERPENDICULAR:
                 perp = gamma_perpendicular(A[good], fit.M[good], np.maximum(var_m[good], 1e-300), pixels[good], y,
                                            lambda g: fit.B(g, n)[good], gamma)
+                s_b = se_gamma / gamma if gamma > 0 else math.nan
+                s_p = perp.get("rel_se", math.nan)
+                if (GAMMA_PERPENDICULAR and highlight_fit == "blocks" and math.isfinite(perp["gamma"])
+                        and math.isfinite(s_p) and s_p > 0 and math.isfinite(s_b) and s_b > 0):
+                    # step 6c′: γ the inverse-variance mean (in ln γ) of the texels' γ (its block fit's standard
+                    # error) and the perpendicular fit's, which no spatial model of the body biases; y again at it
+                    # with the texels' body, as in step 6b
+                    wb, wp = s_b ** -2, s_p ** -2
+                    g_before = gamma
+                    gamma = math.exp((wb * math.log(gamma) + wp * math.log(perp["gamma"])) / (wb + wp))
+                    se_gamma = gamma * math.sqrt(1.0 / (wb + wp))
+                    perp.update(combined=float(gamma), texels=float(g_before), texels_rel_se=float(s_b),
+                                weight=float(wp / (wb + wp)))
+                    B = fit.B(gamma, n)
+                    use = good & np.all(np.isfinite(xhat), axis=1)
+                    resid = fit.M[use] - A[use, None] * xhat[use]
+                    y = np.maximum((w[use] * B[use]) @ resid / max(float(np.sum(w[use] * B[use] ** 2)), 1e-300), 0.0)
+                    gamma_log.append(float(gamma))
+                    y_log.append(y.copy())
+            blend = fit_blend_interface(A[good], B[good], fit.M[good], np.maximum(var_m[good], 1e-300),
+                                        pixels[good], y, groups=capture_of[good])
             if blend.usable():
                 y = np.maximum(blend.y, 0.0)
                 y_log.append(y.copy())
