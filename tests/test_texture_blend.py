@@ -161,3 +161,35 @@ def test_y_stderr_matches_the_scatter_over_noise_draws():
     assert forced.colours == 3
     assert [t_["colours"] for t_ in forced.trials] == [1, 2, 3]
     assert forced.summary()["y_stderr"] is not None
+
+
+def test_gamma_perpendicular_is_not_biased_by_a_body_varying_on_the_lobe_scale():
+    """A soft disc of a second body colour concentric with the lobe, twice the lobe's scale (the disc-smooth case
+    that biases the block fit's affine bodies): in the band directions neither body colour takes only the lobe is
+    left, and γ comes back within 0.5 % from a start 15 % off, noise 0.1 % of the signal; with one colour allowed
+    (the disc's colour outside the body's span) the body leaks into that fit and γ does not. (The disc's colour
+    must show round the highlight, where the colours are taken: a disc wholly under the lobe, here of the lobe's
+    own scale, leaves its colour out of the span and γ 6 % off.)"""
+    from reflectfit.pipeline.texture_blend import gamma_perpendicular
+
+    yy, xx = np.mgrid[0:80, 0:80].reshape(2, -1).astype(float)
+    r = np.hypot(xx - 40, yy - 40)
+    theta = 0.01 * r                                    # the facet angle of each pixel (rad)
+
+    def B_of(g):
+        return np.exp(-(theta / g) ** 2)
+
+    gamma_true = 0.1
+    w = np.exp(-0.5 * (r / 16.0) ** 2)                 # a body blob (the lobe's B has σ ≈ 7 px)
+    c1, c2 = np.array([0.2, 0.5, 0.1, 0.3, 0.4]), np.array([0.6, 0.1, 0.3, 0.2, 0.1])
+    A = 0.8 + 0.2 * np.cos(xx / 30.0)
+    y_true = np.array([1.0, 0.9, 0.8, 0.85, 0.95])
+    M0 = A[:, None] * ((1 - w)[:, None] * c1 + w[:, None] * c2) + B_of(gamma_true)[:, None] * y_true
+    sigma = 1e-3 * M0.mean()
+    M = M0 + np.random.default_rng(1).normal(0.0, sigma, M0.shape)
+    V = np.full(M.shape, sigma ** 2)
+    f = gamma_perpendicular(A, M, V, np.stack([yy, xx], 1), y_true, B_of, 1.15 * gamma_true)
+    assert f["colours"] == 2 and abs(f["gamma"] / gamma_true - 1) <= 0.005, f
+    assert 0 < f["rel_se"] < 0.005 and f["perpendicular_share"] > 0.1
+    g1 = gamma_perpendicular(A, M, V, np.stack([yy, xx], 1), y_true, B_of, 1.15 * gamma_true, max_chi2=1e9)
+    assert g1["colours"] == 1 and abs(g1["gamma"] / gamma_true - 1) > 0.02, g1

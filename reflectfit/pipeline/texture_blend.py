@@ -298,8 +298,8 @@ def fit_blend_interface(A, B, M, variance, positions, y0, *, groups=None, radius
 
 
 def gamma_perpendicular(A, M, variance, positions, y0, B_of, gamma, *, radius=None, interface_max=0.05,
-                        max_chi2=1.5, span=0.5):
-    """γ from the part of the highlight's pixels that no body colour round it can take (a diagnosis).
+                        max_chi2=1.5, span=0.5, iterations=3):
+    """γ from the part of the highlight's pixels that no body colour round it can take.
 
     The body colours of the pixels round the highlight (within twice the window's radius, at most
     ``interface_max`` interface) span a subspace C of the band space (its dimension P: the fewest principal
@@ -307,14 +307,32 @@ def gamma_perpendicular(A, M, variance, positions, y0, B_of, gamma, *, radius=No
     complement Q the body of every pixel whose colour lies in C vanishes, whatever its spatial variation, and what
     is left is interface reflection: Qᵀ m_p = B_p(γ) Qᵀ y. So γ is fitted there with no spatial model of the body
     (the weakness of the block, region and blend fits under a body that varies on the lobe's scale): a 1-D search
-    of ln γ within ± ``span`` of ``gamma``, Qᵀ y its least-squares value at each γ.
+    of ln γ within ± ``span`` of ``gamma``, Qᵀ y its least-squares value at each γ. The body colours are made with
+    the lobe at the current γ, and a lobe at the wrong γ leaves its residue in them (its colour would enter C), so
+    the colours and the fit are made again at the fitted γ, ``iterations`` times at most.
 
     ``A``, ``M``, ``variance``, ``positions``: the fitted pixels' body weights, band values, noise variances and
     image positions; ``y0`` the current y (which picks the body pixels); ``B_of(γ)`` the interface weights of those
     pixels at γ. Returns a dict: ``gamma`` (NaN when there is no window or no complement), ``rel_se`` its relative
     standard error (from the cost's curvature, scaled by ``chi2`` when above 1), ``chi2`` the fit's χ² per value,
-    ``colours`` P,
-    ``perpendicular_share`` (‖Qᵀ y‖ / ‖y‖ in the whitened metric: the signal the fit rests on), ``pixels``."""
+    ``colours`` P, ``perpendicular_share`` (‖Qᵀ y‖ / ‖y‖ in the whitened metric: the signal the fit rests on),
+    ``pixels``."""
+    out = {"gamma": math.nan, "colours": 0, "perpendicular_share": math.nan, "pixels": 0}
+    g = float(gamma)
+    for _ in range(int(iterations)):
+        step = _gamma_perpendicular_once(A, M, variance, positions, y0, B_of, g, radius, interface_max, max_chi2,
+                                         span)
+        if not math.isfinite(step["gamma"]):
+            break                                       # the last pass that made a fit stands (or none)
+        out = step
+        if abs(math.log(step["gamma"] / g)) < 1e-4:
+            break
+        g = step["gamma"]
+    return out
+
+
+def _gamma_perpendicular_once(A, M, variance, positions, y0, B_of, gamma, radius, interface_max, max_chi2, span):
+    """One pass of :func:`gamma_perpendicular` with the body colours made at ``gamma``."""
     from scipy.optimize import minimize_scalar
 
     radius = BLEND_RADIUS if radius is None else float(radius)
