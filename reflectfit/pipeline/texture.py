@@ -182,8 +182,10 @@ Y_ITERATIONS = 3
 #: Whether step 6c also reports γ fitted in the band directions no body colour round the highlight takes
 #: (:func:`.texture_blend.gamma_perpendicular`; a diagnosis, not used).
 PERPENDICULAR_DIAGNOSIS = True
-#: Whether that γ is combined with the texels' γ (step 6c′, one capture, block fit).
+#: Whether that γ is combined with the texels' γ (step 6c′, one capture, block fit), and the fewest band directions
+#: outside the body colours' span it must rest on.
 GAMMA_PERPENDICULAR = True
+PERPENDICULAR_MIN_DIMENSIONS = 3
 #: Whether y is refitted with the body under the highlight a harmonic blend of the colours round it, where the
 #: evidence says it is one (step 6c, :mod:`.texture_blend`).
 BLEND_INTERFACE = True
@@ -1687,6 +1689,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
                 s_b = se_gamma / gamma if gamma > 0 else math.nan
                 s_p = perp.get("rel_se", math.nan)
                 if (GAMMA_PERPENDICULAR and highlight_fit == "blocks" and math.isfinite(perp["gamma"])
+                        and K - perp["colours"] >= PERPENDICULAR_MIN_DIMENSIONS
                         and math.isfinite(s_p) and s_p > 0 and math.isfinite(s_b) and s_b > 0):
                     # step 6c′: γ the inverse-variance mean (in ln γ) of the texels' γ (its block fit's standard
                     # error) and the perpendicular fit's, which no spatial model of the body biases; y again at it
