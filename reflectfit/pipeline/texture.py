@@ -93,6 +93,11 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    passes the planes leave out texels whose signal is more than :data:`DENOISE_INTERFACE_MAX` interface, so that
    the body under a highlight is predicted from the body around it rather than from values made with the current
    y.
+   (6c′) Before the last pass, with one capture, γ is also fitted where no body colour reaches: the body colours
+   round the highlight span a subspace of the band space, and in its complement only the lobe is left, whatever
+   the body does under it (:func:`.texture_blend.gamma_perpendicular`); it is reported, and with
+   :data:`GAMMA_PERPENDICULAR` (off: see there) averaged with the texels' γ in ln γ by inverse variance, y made
+   again at the new γ as in (6b).
    (6c) On a smooth blend under the highlight those predictions are still biased (a blend texel keeps its own
    pixels' values). So before the last pass y is refitted on a window round the highlight with the body there a
    mixture of a few colours whose weights are harmonic in the image (:mod:`.texture_blend`), and that y is kept
@@ -179,12 +184,18 @@ PER_BAND_NOISE = False
 WEIGHTED = False
 #: Alternations of (texels, y) after the segment fit (step 6b).
 Y_ITERATIONS = 3
-#: Whether step 6c also reports γ fitted in the band directions no body colour round the highlight takes
-#: (:func:`.texture_blend.gamma_perpendicular`; a diagnosis, not used).
+#: Whether the last pass reports γ fitted in the band directions no body colour round the highlight takes
+#: (:func:`.texture_blend.gamma_perpendicular`, ``diagnostics["gamma_perpendicular"]``; ≈ 0.2 s).
 PERPENDICULAR_DIAGNOSIS = True
-#: Whether that γ is combined with the texels' γ (step 6c′, one capture, block fit), and the fewest band directions
-#: outside the body colours' span it must rest on.
-GAMMA_PERPENDICULAR = True
+#: Whether that γ is combined with the texels' γ (step 6c′: one capture, block fit, at least
+#: PERPENDICULAR_MIN_DIMENSIONS band directions outside the body colours' span). **Off**: judged on 32 random
+#: captures nobody had looked at (``benchmarks/probe_texture_geometry.py`` cases 32–63, a rule set before each
+#: run), it fixed a broad lobe on a soft disc (+5.05 → +0.23 %), a grazing light (+13.9 → +5.5 %), a stripe
+#: pattern (−4.14 → −0.14 %), disc-smooth (+1.81 → +0.68 %) and the one-capture mottle (−2.41 → −0.66 %), but it
+#: made a four-colour junction +0.75 → +7.79 % (two directions outside the span: hence the guard) and, with the
+#: guard, another case +0.35 → +1.51 % while the mean |γ| error of cases 48–63 stayed 0.46 %
+#: (benchmarks/RESULTS_textures.md, "γ where no body colour reaches").
+GAMMA_PERPENDICULAR = False
 PERPENDICULAR_MIN_DIMENSIONS = 3
 #: Whether y is refitted with the body under the highlight a harmonic blend of the colours round it, where the
 #: evidence says it is one (step 6c, :mod:`.texture_blend`).
