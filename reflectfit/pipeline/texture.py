@@ -1834,7 +1834,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         "regions": [rg.counts() for rg in regions], "captures": names, "scenes": [s.path for s in loaded],
         "model_evaluations": fit.calls,
         "blend_interface": None if blend is None else dict(blend.summary(), used=bool(blend.usable())),
-        "gamma_perpendicular": perp,
+        "gamma_perpendicular": None if perp is None else {
+            k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in perp.items()},
     }
     # E's 68 % interval (SPEC §3) as the uniform pipeline gives it: the estimate's calibrated posterior draws on the
     # same luminance scale; a point where E is given or assumed. A texture has no per-texel interval.
