@@ -314,7 +314,9 @@ def gamma_perpendicular(A, M, variance, positions, y0, B_of, gamma, *, radius=No
     ``A``, ``M``, ``variance``, ``positions``: the fitted pixels' body weights, band values, noise variances and
     image positions; ``y0`` the current y (which picks the body pixels); ``B_of(γ)`` the interface weights of those
     pixels at γ. Returns a dict: ``gamma`` (NaN when there is no window or no complement), ``rel_se`` its relative
-    standard error (from the cost's curvature, scaled by ``chi2`` when above 1), ``chi2`` the fit's χ² per value,
+    standard error — the noise's (``rel_se_noise``, from the cost's curvature, scaled by ``chi2`` when above 1)
+    and the choice of P's (|ln γ − ln γ′|, γ′ = ``gamma_one_more_colour`` the fit with P + 1 colours) added in
+    quadrature —, ``chi2`` the fit's χ² per value,
     ``colours`` P, ``perpendicular_share`` (‖Qᵀ y‖ / ‖y‖ in the whitened metric: the signal the fit rests on),
     ``pixels``."""
     out = {"gamma": math.nan, "colours": 0, "perpendicular_share": math.nan, "pixels": 0}
@@ -364,29 +366,39 @@ def _gamma_perpendicular_once(A, M, variance, positions, y0, B_of, gamma, radius
             break
     if P is None:
         return out
-    Q = Vt[P:]                                                  # the complement, orthonormal rows (K − P, K)
     Ms = M[sel] / s
-    U = Ms @ Q.T                                                # (N, K − P): interface only, if C holds the body
-    Vq = (variance[sel] / s ** 2) @ (Q.T ** 2)                  # its noise (bands independent)
-    wq = 1.0 / np.maximum(Vq, 1e-300)
-    yq = Q @ (y0 / s)
-    share = float(np.linalg.norm(yq) / max(np.linalg.norm(y0 / s), 1e-300))
-    cache = {}
-
-    def cost(t):
-        if t not in cache:
-            b = B_of(math.exp(t))[sel]
-            v = np.sum(wq * b[:, None] * U, axis=0) / np.maximum(np.sum(wq * b[:, None] ** 2, axis=0), 1e-300)
-            cache[t] = float(np.sum(wq * (U - b[:, None] * v[None, :]) ** 2))
-        return cache[t]
-
+    Vs = variance[sel] / s ** 2
     g = math.log(gamma)
-    fit = minimize_scalar(cost, bounds=(g - span, g + span), method="bounded", options={"xatol": 1e-5})
-    t, h = float(fit.x), 0.01
-    c0 = cost(t)
-    curv = (cost(t + h) - 2.0 * c0 + cost(t - h)) / h ** 2
-    dof = max(U.size - U.shape[1] - 1, 1)
-    rel_se = math.sqrt(2.0 * max(c0 / dof, 1.0) / curv) if curv > 0 else math.inf
-    out.update(gamma=float(math.exp(t)), rel_se=float(rel_se), chi2=float(c0 / dof), colours=int(P),
+
+    def fit_with(p):
+        """(γ, relative standard error from the noise, χ² per value, share of y outside the span) with P = p."""
+        Q = Vt[p:]                                              # the complement, orthonormal rows (K − p, K)
+        U = Ms @ Q.T                                            # (N, K − p): interface only, if C holds the body
+        wq = 1.0 / np.maximum(Vs @ (Q.T ** 2), 1e-300)          # its noise (bands independent)
+        share = float(np.linalg.norm(Q @ (y0 / s)) / max(np.linalg.norm(y0 / s), 1e-300))
+        cache = {}
+
+        def cost(t):
+            if t not in cache:
+                b = B_of(math.exp(t))[sel]
+                v = np.sum(wq * b[:, None] * U, axis=0) / np.maximum(np.sum(wq * b[:, None] ** 2, axis=0), 1e-300)
+                cache[t] = float(np.sum(wq * (U - b[:, None] * v[None, :]) ** 2))
+            return cache[t]
+
+        fit = minimize_scalar(cost, bounds=(g - span, g + span), method="bounded", options={"xatol": 1e-5})
+        t, h = float(fit.x), 0.01
+        c0 = cost(t)
+        curv = (cost(t + h) - 2.0 * c0 + cost(t - h)) / h ** 2
+        dof = max(U.size - U.shape[1] - 1, 1)
+        se = math.sqrt(2.0 * max(c0 / dof, 1.0) / curv) if curv > 0 else math.inf
+        return math.exp(t), se, c0 / dof, share
+
+    gamma_p, se_p, chi2_p, share = fit_with(P)
+    # the choice of P is itself uncertain: a colour weak round the highlight and strong under it is left out of the
+    # span at P and taken in at P + 1; the difference of the two γ's is added to the standard error
+    gamma_next = fit_with(P + 1)[0] if P + 1 <= K - 1 else math.nan
+    model = abs(math.log(gamma_p / gamma_next)) if math.isfinite(gamma_next) else 0.0
+    out.update(gamma=float(gamma_p), rel_se=float(math.hypot(se_p, model)), rel_se_noise=float(se_p),
+               gamma_one_more_colour=float(gamma_next), chi2=float(chi2_p), colours=int(P),
                perpendicular_share=share, pixels=int(sel.sum()))
     return out
