@@ -190,7 +190,8 @@ PERPENDICULAR_DIAGNOSIS = True
 #: Whether that γ is combined with the texels' γ (step 6c′: one capture, block fit, at least
 #: PERPENDICULAR_MIN_DIMENSIONS band directions outside the body colours' span). **Off**: judged on 32 random
 #: captures nobody had looked at (``benchmarks/probe_texture_geometry.py`` cases 32–79, a rule set before each
-#: run), it fixed a broad lobe on a soft disc (+5.05 → +0.23 %), a grazing light (+13.9 → +5.5 %), a stripe
+#: run), it fixed a broad lobe on a soft disc (+5.05 → +0.23 %), a grazing light (+13.9 → +5.5 %; +13.1 % once the
+#: standard error took in the choice of the number of colours), a stripe
 #: pattern (−4.14 → −0.14 %), disc-smooth (+1.81 → +0.68 %) and the one-capture mottle (−2.41 → −0.66 %), but it
 #: made a four-colour junction +0.75 → +7.79 % (two directions outside the span: hence the guard) and, with the
 #: guard, another case +0.35 → +1.51 % while the mean |γ| error of cases 48–63 stayed 0.46 %; with the choice of
