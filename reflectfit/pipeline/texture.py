@@ -95,9 +95,8 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    y.
    (6c′) Before the last pass, with one capture, γ is also fitted where no body colour reaches: the body colours
    round the highlight span a subspace of the band space, and in its complement only the lobe is left, whatever
-   the body does under it (:func:`.texture_blend.gamma_perpendicular`); it is reported, and with
-   :data:`GAMMA_PERPENDICULAR` (off: see there) averaged with the texels' γ in ln γ by inverse variance, y made
-   again at the new γ as in (6b).
+   the body does under it (:func:`.texture_blend.gamma_perpendicular`). It is reported in the diagnostics only
+   (averaging it with the texels' γ was tried and not merged: the comment above :data:`BLEND_INTERFACE`).
    (6c) On a smooth blend under the highlight those predictions are still biased (a blend texel keeps its own
    pixels' values). So before the last pass y is refitted on a window round the highlight with the body there a
    mixture of a few colours whose weights are harmonic in the image (:mod:`.texture_blend`), and that y is kept
@@ -184,21 +183,13 @@ PER_BAND_NOISE = False
 WEIGHTED = False
 #: Alternations of (texels, y) after the segment fit (step 6b).
 Y_ITERATIONS = 3
-#: Whether the last pass reports γ fitted in the band directions no body colour round the highlight takes
-#: (:func:`.texture_blend.gamma_perpendicular`, ``diagnostics["gamma_perpendicular"]``; ≈ 0.2 s).
-PERPENDICULAR_DIAGNOSIS = True
-#: Whether that γ is combined with the texels' γ (step 6c′: one capture, block fit, at least
-#: PERPENDICULAR_MIN_DIMENSIONS band directions outside the body colours' span). **Off**: judged on 32 random
-#: captures nobody had looked at (``benchmarks/probe_texture_geometry.py`` cases 32–79, a rule set before each
-#: run), it fixed a broad lobe on a soft disc (+5.05 → +0.23 %), a grazing light (+13.9 → +5.5 %; +13.1 % once the
-#: standard error took in the choice of the number of colours), a stripe
-#: pattern (−4.14 → −0.14 %), disc-smooth (+1.81 → +0.68 %) and the one-capture mottle (−2.41 → −0.66 %), but it
-#: made a four-colour junction +0.75 → +7.79 % (two directions outside the span: hence the guard) and, with the
-#: guard, another case +0.35 → +1.51 % while the mean |γ| error of cases 48–63 stayed 0.46 %; with the choice of
-#: the number of body colours in its standard error, on cases 64–79 the mean fell 0.47 → 0.36 % but one case went
-#: −0.32 → −1.57 % (benchmarks/RESULTS_textures.md, "γ where no body colour reaches").
-GAMMA_PERPENDICULAR = False
-PERPENDICULAR_MIN_DIMENSIONS = 3
+#: Step 6c′ — γ the inverse-variance mean of the texels' γ and :func:`.texture_blend.gamma_perpendicular`'s — was
+#: tried (its code at commit 121f8c3, switch ``GAMMA_PERPENDICULAR``) and not merged: judged on 48 random captures
+#: nobody had looked at (``benchmarks/probe_texture_geometry.py`` cases 32–79, three sets, a rule set before each
+#: run) it fixed the bodies that vary on the lobe's scale (a broad lobe on a soft disc +5.05 → +0.26 %,
+#: disc-smooth +1.81 → +0.69 %, the one-capture mottle −2.41 → −1.19 %) but made one case of each set worse by
+#: 1.2–7 points (benchmarks/RESULTS_textures.md, "γ where no body colour reaches"). The perpendicular γ is
+#: reported only.
 #: Whether y is refitted with the body under the highlight a harmonic blend of the colours round it, where the
 #: evidence says it is one (step 6c, :mod:`.texture_blend`).
 BLEND_INTERFACE = True
@@ -1696,29 +1687,9 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
             # (step 6b) already has their body; the blend's spatial model would replace that measurement
             capture_of = np.repeat(np.arange(len(rows)), np.diff(offsets))
             var_m = noise[0] * np.maximum(fit.M, 0) + noise[1]
-            if PERPENDICULAR_DIAGNOSIS or GAMMA_PERPENDICULAR:
-                perp = gamma_perpendicular(A[good], fit.M[good], np.maximum(var_m[good], 1e-300), pixels[good], y,
-                                           lambda g: fit.B(g, n)[good], gamma)
-                s_b = se_gamma / gamma if gamma > 0 else math.nan
-                s_p = perp.get("rel_se", math.nan)
-                if (GAMMA_PERPENDICULAR and highlight_fit == "blocks" and math.isfinite(perp["gamma"])
-                        and K - perp["colours"] >= PERPENDICULAR_MIN_DIMENSIONS
-                        and math.isfinite(s_p) and s_p > 0 and math.isfinite(s_b) and s_b > 0):
-                    # step 6c′: γ the inverse-variance mean (in ln γ) of the texels' γ (its block fit's standard
-                    # error) and the perpendicular fit's, which no spatial model of the body biases; y again at it
-                    # with the texels' body, as in step 6b
-                    wb, wp = s_b ** -2, s_p ** -2
-                    g_before = gamma
-                    gamma = math.exp((wb * math.log(gamma) + wp * math.log(perp["gamma"])) / (wb + wp))
-                    se_gamma = gamma * math.sqrt(1.0 / (wb + wp))
-                    perp.update(combined=float(gamma), texels=float(g_before), texels_rel_se=float(s_b),
-                                weight=float(wp / (wb + wp)))
-                    B = fit.B(gamma, n)
-                    use = good & np.all(np.isfinite(xhat), axis=1)
-                    resid = fit.M[use] - A[use, None] * xhat[use]
-                    y = np.maximum((w[use] * B[use]) @ resid / max(float(np.sum(w[use] * B[use] ** 2)), 1e-300), 0.0)
-                    gamma_log.append(float(gamma))
-                    y_log.append(y.copy())
+            # γ where no body colour round the highlight reaches (reported, not used: see above BLEND_INTERFACE)
+            perp = gamma_perpendicular(A[good], fit.M[good], np.maximum(var_m[good], 1e-300), pixels[good], y,
+                                       lambda g: fit.B(g, n)[good], gamma)
             blend = fit_blend_interface(A[good], B[good], fit.M[good], np.maximum(var_m[good], 1e-300),
                                         pixels[good], y, groups=capture_of[good])
             if blend.usable():
