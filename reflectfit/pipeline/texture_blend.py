@@ -179,6 +179,15 @@ def _window(B, positions, radius):
     return white, float(np.sum(np.where(B > 0, B, 0.0)[inside] ** 2) / total)
 
 
+def _body_round_lobe(A, B, M, y0, near, interface_max):
+    """The body values x = (m − B y0) / A of the ``near`` pixels and which of them are body pixels (at most
+    ``interface_max`` of their signal interface): the pixels the colours round a highlight are taken from."""
+    x = (M[near] - B[near, None] * y0[None, :]) / np.maximum(A[near], 1e-300)[:, None]
+    body = np.maximum(A[near] * np.maximum(x, 0).sum(axis=1), 0.0)
+    iface = B[near] * max(float(np.sum(y0)), 0.0)
+    return x, iface <= interface_max * np.maximum(iface + body, 1e-300)
+
+
 def fit_blend_interface(A, B, M, variance, positions, y0, *, groups=None, radius=None, degree=None,
                         interface_max=0.05, colours=None):
     """Fit y with the body of the pixels round the highlight a harmonic mixture of a few colours (module docstring).
@@ -252,10 +261,7 @@ def fit_blend_interface(A, B, M, variance, positions, y0, *, groups=None, radius
     if not used:
         return BlendFit(nan, lobe_share=lobe_share, reason="no highlight in one window" if shares
                         else "no interface signal")
-    x = (M[near] - B[near, None] * y0[None, :]) / np.maximum(A[near], 1e-300)[:, None]
-    body = np.maximum(A[near] * np.maximum(x, 0).sum(axis=1), 0.0)
-    iface = B[near] * max(float(np.sum(y0)), 0.0)
-    ring = iface <= interface_max * np.maximum(iface + body, 1e-300)
+    x, ring = _body_round_lobe(A, B, M, y0, near, interface_max)
     if ring.sum() < 4 * K:
         return BlendFit(nan, lobe_share=lobe_share, pixels=int(sel.sum()), reason="too few body pixels round it")
     _, _, Vt = np.linalg.svd(x[ring], full_matrices=False)
@@ -303,7 +309,8 @@ def gamma_perpendicular(A, M, variance, positions, y0, B_of, gamma, *, radius=No
 
     The body colours of the pixels round the highlight (within twice the window's radius, at most
     ``interface_max`` interface) span a subspace C of the band space (its dimension P: the fewest principal
-    directions that explain them to ``max_chi2`` noise variances per value, at most K − 2). In its orthogonal
+    directions that explain them to ``max_chi2`` noise variances per value, at most K − 2; 1.5 was set before any
+    run, not tuned). In its orthogonal
     complement Q the body of every pixel whose colour lies in C vanishes, whatever its spatial variation, and what
     is left is interface reflection: Qᵀ m_p = B_p(γ) Qᵀ y. So γ is fitted there with no spatial model of the body
     (the weakness of the block, region and blend fits under a body that varies on the lobe's scale): a 1-D search
@@ -346,10 +353,7 @@ def _gamma_perpendicular_once(A, M, variance, positions, y0, B_of, gamma, radius
     white, _ = win
     r = np.linalg.norm(white, axis=1)
     sel, near = r <= radius, r <= 2.0 * radius
-    x = (M[near] - B0[near, None] * y0[None, :]) / np.maximum(A[near], 1e-300)[:, None]
-    body = A[near] * np.maximum(x, 0).sum(axis=1)
-    iface = B0[near] * max(float(np.sum(y0)), 0.0)
-    ring = iface <= interface_max * np.maximum(iface + body, 1e-300)
+    x, ring = _body_round_lobe(A, B0, M, y0, near, interface_max)
     K = M.shape[1]
     if ring.sum() < 4 * K:
         return out
@@ -396,8 +400,8 @@ def _gamma_perpendicular_once(A, M, variance, positions, y0, B_of, gamma, radius
     gamma_p, se_p, chi2_p, share = fit_with(P)
     # the choice of P is itself uncertain: a colour weak round the highlight and strong under it is left out of the
     # span at P and taken in at P + 1; the difference of the two γ's is added to the standard error
-    gamma_next = fit_with(P + 1)[0] if P + 1 <= K - 1 else math.nan
-    model = abs(math.log(gamma_p / gamma_next)) if math.isfinite(gamma_next) else 0.0
+    gamma_next = fit_with(P + 1)[0]                             # P ≤ K − 2: one direction at least is left
+    model = abs(math.log(gamma_p / gamma_next))
     out.update(gamma=float(gamma_p), rel_se=float(math.hypot(se_p, model)), rel_se_noise=float(se_p),
                gamma_one_more_colour=float(gamma_next), chi2=float(chi2_p), colours=int(P),
                perpendicular_share=share, pixels=int(sel.sum()))
