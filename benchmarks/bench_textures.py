@@ -205,9 +205,10 @@ EDGE_VARIANTS = (("edges fitted on the written raster (factor 1)", {"factor": 1}
 LAMP_SEED = 2718     # --illuminant smooth:K / led:K draw from this seed, used nowhere else
 
 
-def probe_lamp(spec):
+def probe_lamp(spec, seed=LAMP_SEED):
     """The truth's illuminant for ``--illuminant``: a colour-science name, or ``smooth:K`` / ``led:K``, the K-th
-    lamp of ``synthetic_spectra.smooth_lamps`` / ``phosphor_leds`` drawn with :data:`LAMP_SEED` (in no library)."""
+    lamp of ``synthetic_spectra.smooth_lamps`` / ``phosphor_leds`` drawn with ``seed`` (default :data:`LAMP_SEED`;
+    in no library)."""
     from reflectfit.spectra import GRID_NM, Spectrum
 
     kind, _, k = spec.partition(":")
@@ -215,7 +216,7 @@ def probe_lamp(spec):
         from synthetic_spectra import phosphor_leds, smooth_lamps
 
         draw = smooth_lamps if kind == "smooth" else phosphor_leds
-        return Spectrum(GRID_NM, draw(int(k) + 1, LAMP_SEED)[int(k)], name=spec)
+        return Spectrum(GRID_NM, draw(int(k) + 1, seed)[int(k)], name=spec)
     return spec
 
 

@@ -82,15 +82,9 @@ def draw(k, seed=SEED):
 
 def lamp_spectrum(spec, seed=SEED):
     """A lamp of the probe: a colour-science name, or ``smooth:K`` / ``led:K`` drawn with the probe's seed."""
-    from reflectfit.spectra import GRID_NM, Spectrum
+    import bench_textures as bt
 
-    kind, _, k = spec.partition(":")
-    if kind in ("smooth", "led"):
-        from synthetic_spectra import phosphor_leds, smooth_lamps
-
-        fn = smooth_lamps if kind == "smooth" else phosphor_leds
-        return Spectrum(GRID_NM, fn(int(k) + 1, seed)[int(k)], name=spec)
-    return spec
+    return bt.probe_lamp(spec, seed)
 
 
 def camera(name):
