@@ -18,7 +18,8 @@ lamp kinds (see their docstrings).  ``--stage interval`` calibrates the posterio
 ``--stage envelope`` compares the Planckian (and daylight) candidates' short-wavelength envelope variant with none.
 ``--stage smooth-lengths`` compares hyperpriors on the ``smooth`` candidate's length scale with the single length.
 
-Usage: ``PYTHONPATH=. python tools/fit_illuminant_settings.py [--lamps N] [--stage gp|family|correction|scales|interval|envelope|smooth-lengths]``
+Usage: ``PYTHONPATH=. python tools/fit_illuminant_settings.py [--lamps N]
+[--stage gp|family|correction|scales|interval|envelope|smooth-lengths]``
 """
 
 import argparse
@@ -85,8 +86,8 @@ def main():
                     "scales: the correction amplitude's hyperprior (settings.CORRECTION_SCALES); interval: the "
                     "calibration of the posterior draws (settings.INTERVAL_TEMPERATURE, INTERVAL_INFLATION(_MEASURED), "
                     "INTERVAL_BY_GROUP); envelope: the "
-                    "short-wavelength envelope variant (settings.ENVELOPE_FAMILIES, ENVELOPE_EDGE_NM); smooth-lengths: the "
-                    "smooth candidate's length-scale hyperprior (settings.SMOOTH_LENGTH_SCALES)")
+                    "short-wavelength envelope variant (settings.ENVELOPE_FAMILIES, ENVELOPE_EDGE_NM); "
+                    "smooth-lengths: the smooth candidate's length-scale hyperprior (settings.SMOOTH_LENGTH_SCALES)")
     ap.add_argument("--daylights", type=int, default=0, help="also CIE daylights of random CCT (4000–10000 K) among "
                     "the held-in lamps")
     ap.add_argument("--guard", type=float, default=None, help="family stage: criterion the mean over lamp kinds, "

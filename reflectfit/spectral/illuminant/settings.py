@@ -8,12 +8,11 @@ lamps drawn with a training seed different from the benchmark's — by ``tools/f
 cameras, over a grid).  Its output is recorded in ``benchmarks/RESULTS_generalisation.md``.
 """
 
-__all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "SMOOTH_LENGTH_SCALES", "CORRECTION_AMPLITUDE", "CORRECTION_LENGTH_NM",
-           "CORRECTION_SCALES", "CORRECTION_SCALED_FAMILIES", "LIBRARY_TOP", "MIXTURE_TOP", "PHOSPHOR_EDGE_NM",
-           "PHOSPHOR_COMPONENTS", "FAMILY_LOG_PRIOR", "INTERVAL_TEMPERATURE", "INTERVAL_INFLATION",
-           "INTERVAL_INFLATION_MEASURED", "INTERVAL_GROUPS", "INTERVAL_BY_GROUP", "interval_calibration",
-           "ENVELOPE_FAMILIES",
-           "ENVELOPE_EDGE_NM", "ENVELOPE_WIDTH_NM", "ENVELOPE_PRIOR"]
+__all__ = ["SMOOTH_AMPLITUDE", "SMOOTH_LENGTH_NM", "SMOOTH_LENGTH_SCALES", "CORRECTION_AMPLITUDE",
+           "CORRECTION_LENGTH_NM", "CORRECTION_SCALES", "CORRECTION_SCALED_FAMILIES", "LIBRARY_TOP", "MIXTURE_TOP",
+           "PHOSPHOR_EDGE_NM", "PHOSPHOR_COMPONENTS", "FAMILY_LOG_PRIOR", "INTERVAL_TEMPERATURE",
+           "INTERVAL_INFLATION", "INTERVAL_INFLATION_MEASURED", "INTERVAL_GROUPS", "INTERVAL_BY_GROUP",
+           "interval_calibration", "ENVELOPE_FAMILIES", "ENVELOPE_EDGE_NM", "ENVELOPE_WIDTH_NM", "ENVELOPE_PRIOR"]
 
 #: Gaussian-process prior of the ``smooth`` candidate on ln E(λ): amplitude (natural-log units) and
 #: squared-exponential length scale (nm).
