@@ -59,3 +59,27 @@ def test_sensor_noise_alone_is_consistent_with_zero(case, rng):
     # ... while a 0.5 % offset under the same noise is found
     noisy = apply_sensor_noise(img, saturation=1.2 * img.max(), full_well_e=5000, read_noise_e=4, seed=99)
     assert estimate_offset(noisy + 0.005 * img.max(), dark, ~dark).significant
+
+
+def test_clipped_dark_pixels_binned(rng):
+    """A sensor that clips at zero leaves σ/√(2π) in the mean of a bin of dark pixels: the offset is read from the
+    full-resolution pixels as a censored normal, so zero-mean noise gives no alarm and a true offset is found."""
+    from reflectfit.pipeline.binning import bin_image
+
+    h, w, k, sigma = 64, 96, 6, 0.01
+    obj = np.zeros((h, w), bool)
+    obj[:, 64:] = True
+    dark = ~obj
+    truth = np.where(obj[..., None], 0.5, 0.0) * np.ones(k)
+    # (a black level subtracted 0.5 σ too deep is an offset as well, found from the unclipped upper part)
+    for mu, alarm in ((0.0, False), (-0.5 * sigma, True), (1.0 * sigma, True), (0.3 * sigma, True)):
+        noisy = np.clip(truth + mu * dark[..., None] + sigma * rng.standard_normal((h, w, k)), 0.0, None)
+        # the bins' own mean carries the clipping bias, ≈ 0.4 σ at μ = 0: many standard errors from zero
+        binned = bin_image(noisy, 2)[bin_image(dark[..., None].astype(float), 2)[..., 0] == 1]
+        if mu == 0.0:
+            assert abs(np.median(binned, axis=0).mean() / sigma - 1 / np.sqrt(2 * np.pi)) < 0.08
+        est = estimate_offset(noisy, dark, obj)
+        assert est.significant == alarm, (mu, est.offset, est.stderr)
+        # μ within 5 standard errors (the stderr from the quantiles' asymptotic covariance) and within 0.1 σ
+        assert np.all(np.abs(est.offset - mu) < 5 * est.stderr), (mu, est.offset, est.stderr)
+        assert np.all(np.abs(est.offset - mu) < 0.1 * sigma)

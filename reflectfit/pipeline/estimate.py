@@ -427,11 +427,13 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                 unit = "object pixels" if b == 1 else f"object bins of {b}×{b} pixels"
                 raise InputError(f"{name}: no object pixel can be fitted ({', '.join(why)} of "
                                  f"{int(r.object.sum())} {unit})")
-        # offsets (a black level left in, ambient light): from the pixels the scene predicts dark (.offsets)
+        # offsets (a black level left in, ambient light): from the pixels the scene predicts dark (.offsets), read
+        # at full resolution (the mean of a bin of pixels clipped at zero is not zero)
         offsets = []
-        for c, (s, r) in enumerate(zip(fit_scenes, regions)):
+        for c, (s, r, b) in enumerate(zip(fit_scenes, regions, factors)):
             dark, sources = dark_pixels(s, r, interreflecting=interreflection_depth(s) is not None)
-            off = estimate_offset(fit_captures[c], dark, r.object & ~r.saturated, sources=sources)
+            off = estimate_offset(captures[c], upsample(dark, b), upsample(r.object & ~r.saturated, b),
+                                  sources=sources)
             offsets.append(off)
             if off is not None and off.significant:
                 fit_captures[c] = fit_captures[c] - off.offset[None, None, :]
@@ -537,10 +539,10 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                         "stated ones are used")
     fit, ill, refl, classical = st["fit"], st["ill"], st["refl"], st["classical"]
     offsets = st["offsets"]
-    for c, (name, off, b) in enumerate(zip(names, offsets, factors)):
+    for c, (name, off) in enumerate(zip(names, offsets)):
         if off is not None and off.significant:
             captures[c] = captures[c] - off.offset[None, None, :]
-            warnings.append(f"{name}: the {off.count} dark {'pixels' if b == 1 else f'{b}×{b} bins'} ({off.sources}) "
+            warnings.append(f"{name}: the {off.count} dark pixels ({off.sources}) "
                             "are not consistent with zero: per-band offset " + ", ".join(f"{v:.3g}" for v in off.offset)
                             + f" (up to {100 * float(np.max(np.abs(off.relative))):.2g} % of the object's signal; a "
                             "black level left in, or ambient light); subtracted before fitting")

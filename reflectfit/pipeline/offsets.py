@@ -12,7 +12,17 @@ motivated this: a 2 % black-level offset gives α 12.5 % off, silently).
 The dark pixels are those candidates at least :data:`MARGIN_PX` pixels away from any other pixel (so that a
 reconstruction filter wider than the pixel does not spill light into them) and neither saturated nor masked
 out. The offset of band k is the median over them, with standard error 1.2533 · σ̂_k / √N (σ̂_k = 1.4826 ·
-MAD, the normal-consistent robust scale). It is *significant* when it exceeds :data:`SIGNIFICANCE` standard
+MAD, the normal-consistent robust scale).
+
+A sensor whose values are clipped at zero (a raw frame with its black level subtracted and negative values cut,
+as :func:`reflectfit.sensors.apply_sensor_noise` does) leaves about half of the dark pixels at exactly zero and
+the rest positive: their *mean* is σ/√(2π) though no light reaches them, so an offset must be read from single
+pixels, never from bins (a bin's mean of clipped pixels is that bias; the estimator passes the full-resolution
+pixels of its dark bins). When at least :data:`MIN_CLIPPED_SHARE` of a band's dark pixels sit at its lowest value,
+that band is treated as a normal distribution censored there: the offset μ and scale σ come from two quantiles
+above the clipped share (levels p₀ + (1 − p₀)/3 and p₀ + 2(1 − p₀)/3, μ = (z_b q_a − z_a q_b)/(z_b − z_a)), and
+μ's standard error from the quantiles' asymptotic covariance, p_a(1 − p_b) / (N f(q_a) f(q_b)). Unclipped bands
+keep the median and MAD. It is *significant* when it exceeds :data:`SIGNIFICANCE` standard
 errors and :data:`MIN_RELATIVE` of the object's signal in that band (the 99th percentile over the object's
 pixels) in some band; then every band's offset is subtracted from the whole capture before the fit, and the
 estimate says so (warning and report.md). With fewer than :data:`MIN_DARK_PIXELS` dark pixels nothing is
@@ -25,7 +35,7 @@ from dataclasses import dataclass
 import numpy as np
 
 __all__ = ["OffsetEstimate", "dark_pixels", "estimate_offset", "MARGIN_PX", "MIN_DARK_PIXELS", "SIGNIFICANCE",
-           "MIN_RELATIVE"]
+           "MIN_RELATIVE", "MIN_CLIPPED_SHARE"]
 
 #: Distance (pixels) a dark pixel keeps from any pixel that sees something lit.
 MARGIN_PX = 2
@@ -35,6 +45,8 @@ MIN_DARK_PIXELS = 30
 SIGNIFICANCE = 5.0
 #: ... and beyond this fraction of the object's signal in the band.
 MIN_RELATIVE = 1e-3
+#: A band whose dark pixels sit at its lowest value this often is read as clipped there (censored).
+MIN_CLIPPED_SHARE = 0.05
 
 
 @dataclass
@@ -158,6 +170,10 @@ def estimate_offset(capture, dark, object_mask, *, sources=""):
     offset = np.median(values, axis=0)
     sigma = 1.4826 * np.median(np.abs(values - offset[None, :]), axis=0)
     stderr = 1.2533 * sigma / math.sqrt(count)
+    for k in range(values.shape[1]):
+        clipped = _censored(values[:, k])
+        if clipped is not None:
+            offset[k], stderr[k] = clipped
     level = np.percentile(np.asarray(capture, float)[object_mask], 99, axis=0) if object_mask.any() else \
         np.full(offset.shape, np.inf)
     level = np.maximum(np.abs(level), 1e-300)
@@ -165,3 +181,24 @@ def estimate_offset(capture, dark, object_mask, *, sources=""):
     significant = bool(np.any((np.abs(offset) > SIGNIFICANCE * stderr) & (np.abs(relative) > MIN_RELATIVE)))
     return OffsetEstimate(offset=offset, stderr=stderr, relative=relative, count=count, significant=significant,
                           sources=sources)
+
+
+def _censored(v):
+    """(μ, standard error of μ) of one band's dark values when at least :data:`MIN_CLIPPED_SHARE` of them sit at
+    their lowest value (a normal distribution clipped there; the module docstring), else ``None``."""
+    from scipy.stats import norm
+
+    n = v.size
+    p0 = float(np.count_nonzero(v <= v.min())) / n
+    if p0 < MIN_CLIPPED_SHARE or p0 > 1.0 - 3.0 / math.sqrt(n):
+        return None
+    pa, pb = p0 + (1.0 - p0) / 3.0, p0 + 2.0 * (1.0 - p0) / 3.0
+    qa, qb = np.quantile(v, [pa, pb])
+    za, zb = norm.ppf(pa), norm.ppf(pb)
+    sigma = max(float(qb - qa) / float(zb - za), 1e-300)
+    mu = float(zb * qa - za * qb) / float(zb - za)
+    fa, fb = norm.pdf(za) / sigma, norm.pdf(zb) / sigma
+    var_a, var_b = pa * (1 - pa) / (n * fa * fa), pb * (1 - pb) / (n * fb * fb)
+    cov = pa * (1 - pb) / (n * fa * fb)
+    wa, wb = zb / (zb - za), -za / (zb - za)
+    return mu, math.sqrt(max(wa * wa * var_a + wb * wb * var_b + 2 * wa * wb * cov, 0.0))
