@@ -83,3 +83,16 @@ def test_clipped_dark_pixels_binned(rng):
         # μ within 5 standard errors (the stderr from the quantiles' asymptotic covariance) and within 0.1 σ
         assert np.all(np.abs(est.offset - mu) < 5 * est.stderr), (mu, est.offset, est.stderr)
         assert np.all(np.abs(est.offset - mu) < 0.1 * sigma)
+
+
+def test_clipped_noise_no_alarm_when_binned(case):
+    """Through estimate, fitted on 2×2 bins: a sensor clipping at zero with a high read noise (20 e⁻ of a 5000 e⁻
+    well: the clipped bins' mean is ≈ 0.2 % of the object's signal, above the 0.1 % threshold) raises no offset."""
+    camera, scene, img, _ = case
+    noisy = apply_sensor_noise(img, saturation=1.2 * img.max(), full_well_e=5000, read_noise_e=20, seed=3)
+    assert np.mean(noisy[img == 0] == 0) > 0.3                      # clipped at zero
+    r = estimate([noisy], [str(scene)], camera, refine_iterations=0, progress=False, bin_factor=2)
+    off = r.params.extra["diagnostics"]["offsets"][0]
+    assert r.params.extra["diagnostics"]["bin_factor"] == [2]
+    assert off is not None and not off["subtracted"], off
+    assert not any("not consistent with zero" in w for w in r.warnings)
