@@ -96,3 +96,31 @@ def test_clipped_noise_no_alarm_when_binned(case):
     assert r.params.extra["diagnostics"]["bin_factor"] == [2]
     assert off is not None and not off["subtracted"], off
     assert not any("not consistent with zero" in w for w in r.warnings)
+
+
+def test_textured_capture_offset_is_subtracted_before_the_texture(tmp_path):
+    """A black level left in a painted object's capture: the uniform fit's offset (found before it decides the
+    object is textured) is subtracted before the texture is fitted, warned about and recorded, and the texture is
+    the offset-free capture's (up to the offset's estimation error, ≈ 2e-5 of the brightest value)."""
+    from test_pipeline_texture import _capture
+
+    from reflectfit.forward import load_scene
+    from reflectfit.pipeline.uniform_or_textured import estimate_object
+
+    cap, scene, truth, info = _capture(tmp_path, "two", ["red", "blue sky"])
+    camera = default_camera()
+    offset = 0.02 * float(cap.max())
+    runs = [estimate_object([c], [load_scene(str(scene), camera)], camera, saturation=info["saturation"] + offset,
+                            refine_texture=False, sharp_edges=False, progress=False) for c in (cap, cap + offset)]
+    clean, shifted = runs
+    assert clean.params.textured and shifted.params.textured
+    off = shifted.params.extra["diagnostics"]["offsets"][0]
+    assert off["subtracted"]
+    # the dark pixels carry read noise (clipped at zero): the offset within 5 of its standard errors
+    assert np.all(np.abs(np.asarray(off["offset"]) - offset) < 5 * np.asarray(off["stderr"]) + 1e-9), off
+    assert any("not consistent with zero" in w for w in shifted.warnings)
+    assert not clean.params.extra["diagnostics"]["offsets"][0]["subtracted"]
+    assert abs(shifted.params.gamma / clean.params.gamma - 1) < 1e-4
+    a, b = clean.params.reflectance.values, shifted.params.reflectance.values
+    ok = np.isfinite(a) & np.isfinite(b)
+    assert np.max(np.abs(a[ok] - b[ok])) < 1e-3 * np.max(np.abs(a[ok]))

@@ -78,9 +78,20 @@ class TexturedObject(Exception):
     :class:`~.texture_decision.TextureEvidence`. The caller estimates a texture instead
     (:func:`reflectfit.pipeline.texture.estimate_texture`)."""
 
-    def __init__(self, evidence):
+    def __init__(self, evidence, offsets=None):
         super().__init__(evidence.describe())
         self.evidence = evidence
+        #: per capture, the :class:`~.offsets.OffsetEstimate` found in its dark pixels (or None): the texture is
+        #: fitted to the captures less the significant ones, as the uniform fit would have been
+        self.offsets = list(offsets) if offsets is not None else []
+
+
+def offset_warning(name, off):
+    """The warning for a significant offset ``off`` (:class:`~.offsets.OffsetEstimate`) of capture ``name``."""
+    return (f"{name}: the {off.count} dark pixels ({off.sources}) are not consistent with zero: per-band offset "
+            + ", ".join(f"{v:.3g}" for v in off.offset)
+            + f" (up to {100 * float(np.max(np.abs(off.relative))):.2g} % of the object's signal; a black level left "
+            "in, or ambient light); subtracted before fitting")
 
 
 class Progress:
@@ -461,7 +472,7 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                 ev = texture_evidence(values, fit, geometry, rows, [c.shape for c in fit_captures])
                 evidence[:] = [ev]
                 if ev.textured and not refine_light:
-                    raise TexturedObject(ev)
+                    raise TexturedObject(ev, offsets)
             return run if texture_check else None
 
         # on an interreflecting scene the check waits for the values corrected for the indirect light (a
@@ -542,10 +553,7 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
     for c, (name, off) in enumerate(zip(names, offsets)):
         if off is not None and off.significant:
             captures[c] = captures[c] - off.offset[None, None, :]
-            warnings.append(f"{name}: the {off.count} dark pixels ({off.sources}) "
-                            "are not consistent with zero: per-band offset " + ", ".join(f"{v:.3g}" for v in off.offset)
-                            + f" (up to {100 * float(np.max(np.abs(off.relative))):.2g} % of the object's signal; a "
-                            "black level left in, or ambient light); subtracted before fitting")
+            warnings.append(offset_warning(name, off))
     classical.extra["diagnostics"]["offsets"] = [None if o is None else o.to_json() for o in offsets]
     classical.extra["diagnostics"]["light_fit"] = None if light_fit is None else dict(
         light_fit.to_json(), applied=bool(refine_light), seconds=float(light_fit_seconds))

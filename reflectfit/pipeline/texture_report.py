@@ -283,6 +283,14 @@ def _report_md(result, quality, de_stats, files):
                      + ("the area averages of its texels" if e.get("written_as") == "area" else
                         "the least-squares approximation of its bilinear field"))
                   + " (docs/textures.md).", ""]
+    offsets = (result.params.extra or {}).get("diagnostics", {}).get("offsets")
+    if offsets:
+        from types import SimpleNamespace
+
+        from .report import _offset_lines
+
+        names = result.diagnostics.get("captures") or [f"capture {i + 1}" for i in range(len(offsets))]
+        lines += _offset_lines(SimpleNamespace(capture_names=names), {"offsets": offsets})
     if result.warnings:
         lines += ["Warnings:", ""] + [f"- {w}" for w in result.warnings] + [""]
     lines += ["Files: " + ", ".join(files), ""]
