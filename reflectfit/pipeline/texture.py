@@ -106,6 +106,10 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    moved), the texels under one capture's highlight are seen without it in another, so the alternation's
    prediction of their body is a measurement, and the blend's spatial model would only bias it (two captures of
    the smooth bench cases: E 0.14–0.79° without 6c, 0.35–7.50° with it).
+   (6d) **γ's standard error** is the curvature of the chosen fit's cost combined in quadrature (in log γ) with
+   how far the estimator's own γ fits disagree (:func:`gamma_stderr_terms`): the texel refit's movement from its
+   first pass, a level or region fit's distance from the block grids' median, and the perpendicular fit's
+   distance beyond its own standard error. The curvature alone measures the noise only.
 7. **spectra** — E(λ) from y (:func:`reflectfit.spectral.illuminant.estimate_illuminant`, scaled as the uniform pipeline does). S(λ)
    per texel: the texel colours are quantised (k-means, :data:`SPECTRAL_CENTRES` centres in log x), the
    locally weighted Wiener estimate :func:`reflectfit.spectral.reflectance.estimate_reflectance` is made at each centre, and each
@@ -155,6 +159,7 @@ from .texture_blend import fit_blend_interface, gamma_perpendicular
 from .texture_fill import choose_fill, fill_unseen
 
 __all__ = ["TextureEstimate", "estimate_texture", "apply_texture_refinement", "direct_captures", "texture_size_for",
+           "gamma_stderr_terms",
            "BLOCK_PX", "BLOCK_SHIFTS", "AFFINE", "WEIGHTED",
            "HIGHLIGHT_FIT", "NEUTRAL_BODY_DEG", "LEVEL_ITERATIONS", "REGION_FIT", "REGION_EDGE_P", "REGION_MAX_CHI2",
            "REGION_MIN_PIXELS", "REGION_SE_RATIO", "INTERFACE_NEGATIVE_SHARE", "UV_SEAM_RATIO",
@@ -666,6 +671,33 @@ def _gamma_stderr(fit, seg, w, gamma, n, sigma2):
     if curv <= 0:
         return math.nan
     return gamma * math.sqrt(sigma2 / curv)
+
+
+def gamma_stderr_terms(gamma, se_curvature, *, passes, grids, highlight_fit, perpendicular):
+    """γ's standard error with the disagreement of the estimator's own γ fits (step 6d of the module docstring).
+
+    The curvature of the chosen fit's cost measures only the noise: on 44 captures of bench_textures.py and
+    probe_texture_geometry.py (cases 0–31) its actual error was more than 2 of them on 11 (up to 80), where a body
+    varies under the lobe or the light grazes it. Added in quadrature, in log γ: the movement of the refit from
+    the texels (|ln γ − ln γ of its first pass|), for a level or region fit the distance to the block grids'
+    median γ (when every grid lies within ×1.5 of γ), and the excess of the perpendicular fit's distance over its
+    own standard error (:func:`.texture_blend.gamma_perpendicular`). Returns (standard error, dict of the terms as
+    relative values)."""
+    lg = math.log(gamma)
+    terms = {"curvature": se_curvature / gamma if math.isfinite(se_curvature) else math.nan, "texel_refit": 0.0,
+             "fit_choice": 0.0, "perpendicular": 0.0}
+    if passes:
+        terms["texel_refit"] = abs(lg - math.log(passes[0]))
+    grids = [float(g) for g in grids or () if g is not None and math.isfinite(g) and g > 0]
+    if highlight_fit in ("level", "regions") and grids and all(abs(math.log(g) - lg) < math.log(1.5) for g in grids):
+        terms["fit_choice"] = abs(lg - math.log(float(np.median(grids))))
+    if perpendicular is not None:
+        g_p, se_p = perpendicular.get("gamma"), perpendicular.get("rel_se")
+        if g_p is not None and se_p is not None and math.isfinite(g_p) and g_p > 0 and math.isfinite(se_p):
+            terms["perpendicular"] = max(0.0, abs(lg - math.log(g_p)) - se_p)
+    if not math.isfinite(terms["curvature"]):
+        return math.nan, terms
+    return gamma * math.sqrt(sum(v * v for v in terms.values())), terms
 
 
 def _gamma_rel_se(fit, seg, w, r, gamma, n, per_segment):
@@ -1785,6 +1817,10 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     timings["fill"] = time.perf_counter() - t0
 
     determined = {"alpha": True, "beta": bool(gamma_ok), "gamma": bool(gamma_ok), "n": bool(n_ok)}
+    se_terms = None
+    if gamma_ok:
+        se_gamma, se_terms = gamma_stderr_terms(gamma, se_gamma, passes=gamma_log, grids=gamma_shifts,
+                                                highlight_fit=highlight_fit, perpendicular=perp)
     stderr = {"alpha": math.nan, "beta": math.nan, "gamma": se_gamma, "n": math.nan}
     diagnostics = {
         "convention": "E scaled to the CIE luminance of the scene file's point-emitter intensity; one alpha for the "
@@ -1807,6 +1843,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         "regions": [rg.counts() for rg in regions], "captures": names, "scenes": [s.path for s in loaded],
         "model_evaluations": fit.calls,
         "blend_interface": None if blend is None else dict(blend.summary(), used=bool(blend.usable())),
+        "gamma_stderr_terms": se_terms,
         "gamma_perpendicular": None if perp is None else {
             k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in perp.items()},
     }
