@@ -715,3 +715,31 @@ def test_report_says_when_the_highlight_lies_on_a_blend():
     assert "lies on a blend of body colours (3 colours" in used and "second capture with the light moved" in used
     for blend in ({"used": False, "colours": 6}, None):
         assert "blend of body colours" not in report(blend)
+
+
+def test_gamma_stderr_adds_the_disagreement_of_the_gamma_fits():
+    """Step 6d: γ's standard error is the curvature term alone when the estimator's γ fits agree, and grows by
+    each disagreement in quadrature (log γ): the texel refit's movement, a level/region fit's distance from the
+    block grids' median (not when a grid is off by more than ×1.5: a failed block fit), the perpendicular fit's
+    distance beyond its own standard error."""
+    import math
+
+    from reflectfit.pipeline.texture import gamma_stderr_terms
+
+    g = 0.1
+    se, t = gamma_stderr_terms(g, 0.001, passes=[g], grids=[0.1, 0.1, 0.1, 0.1], highlight_fit="blocks",
+                               perpendicular={"gamma": 0.1, "rel_se": 0.05})
+    assert se == pytest.approx(0.001) and t["texel_refit"] == t["fit_choice"] == t["perpendicular"] == 0.0
+    se, t = gamma_stderr_terms(g, 0.001, passes=[0.103, 0.1015, g], grids=[0.09] * 4, highlight_fit="blocks",
+                               perpendicular={"gamma": 0.09, "rel_se": 0.05})
+    assert t["texel_refit"] == pytest.approx(math.log(1.03)) and t["fit_choice"] == 0.0    # a block fit: no choice
+    assert t["perpendicular"] == pytest.approx(math.log(0.1 / 0.09) - 0.05)
+    assert se == pytest.approx(g * math.sqrt(0.01 ** 2 + math.log(1.03) ** 2 + (math.log(1 / 0.9) - 0.05) ** 2))
+    _, t = gamma_stderr_terms(g, 0.001, passes=[g], grids=[0.095, 0.096, 0.097, 0.098], highlight_fit="level",
+                              perpendicular=None)
+    assert t["fit_choice"] == pytest.approx(math.log(0.1 / 0.0965))
+    _, t = gamma_stderr_terms(g, 0.001, passes=[g], grids=[0.095, 0.2, 0.097, 0.098], highlight_fit="regions",
+                              perpendicular={"gamma": float("nan"), "rel_se": float("nan")})
+    assert t["fit_choice"] == 0.0 and t["perpendicular"] == 0.0
+    assert math.isnan(gamma_stderr_terms(g, math.nan, passes=[], grids=[], highlight_fit="blocks",
+                                         perpendicular=None)[0])
