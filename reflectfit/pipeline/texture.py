@@ -110,7 +110,10 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    how far the estimator's own γ fits disagree (:func:`gamma_stderr_terms`): the texel refit's movement from its
    first pass, a level or region fit's distance from the block grids' median, and the perpendicular fit's
    distance beyond its own standard error. The curvature alone measures the noise only.
-7. **spectra** — E(λ) from y (:func:`reflectfit.spectral.illuminant.estimate_illuminant`, scaled as the uniform pipeline does). S(λ)
+7. **spectra** — E(λ) from y (:func:`reflectfit.spectral.illuminant.estimate_illuminant`, scaled as the uniform pipeline does);
+   its 68 % interval is the envelope of the intervals of E from y and from the estimator's other estimates of y
+   (the geometric fit's, the alternation's last, the harmonic blend's; :func:`_highlight_alternatives`), since a
+   body varying under the highlight biases y beyond its noise. S(λ)
    per texel: the texel colours are quantised (k-means, :data:`SPECTRAL_CENTRES` centres in log x), the
    locally weighted Wiener estimate :func:`reflectfit.spectral.reflectance.estimate_reflectance` is made at each centre, and each
    texel's S is its centre's plus the global Wiener update C Gᵀ (G C Gᵀ + N)⁻¹ (x_t/α − G S_centre) with C the
@@ -671,6 +674,16 @@ def _gamma_stderr(fit, seg, w, gamma, n, sigma2):
     if curv <= 0:
         return math.nan
     return gamma * math.sqrt(sigma2 / curv)
+
+
+def _highlight_alternatives(y_log, blend_used):
+    """The estimator's other estimates of the highlight's band values whose E widen E's interval (step 7): the
+    geometric fit's (``y_log[0]``), the alternation's last, and the harmonic blend's when step 6c used it (then
+    the last entry)."""
+    if len(y_log) < 2:
+        return []
+    last = len(y_log) - 1
+    return [np.asarray(y_log[i], float) for i in sorted({0, last - 1 if blend_used else last, last})]
 
 
 def gamma_stderr_terms(gamma, se_curvature, *, passes, grids, highlight_fit, perpendicular):
@@ -1851,6 +1864,20 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     # same luminance scale; a point where E is given or assumed. A texture has no per-texel interval.
     if illuminant is None and ill is not None and ill.samples is not None:
         E_lo, E_hi = (b * s_lum for b in ill.interval())
+        # widened to the intervals of E from the estimator's other estimates of y (step 7): the noise alone does
+        # not hold a bias of y from the body under the highlight
+        from ..spectral.common import spectral_angle_deg
+
+        angles = []
+        for y_alt in _highlight_alternatives(y_log, blend is not None and blend.usable()):
+            if np.allclose(y_alt, y) or not np.any(y_alt > 0):
+                continue
+            alt = estimate_illuminant(np.maximum(y_alt, 0.0), camera, conditional=False, **kw)
+            s_alt = lum_ref / max(luminance(alt.spectrum.on_grid(GRID_NM)), 1e-300)
+            lo_alt, hi_alt = (b * s_alt for b in alt.interval())
+            E_lo, E_hi = np.minimum(E_lo, lo_alt), np.maximum(E_hi, hi_alt)
+            angles.append(float(spectral_angle_deg(alt.spectrum.on_grid(GRID_NM).values, E(GRID_NM))))
+        diagnostics["illuminant_interval_alternatives_deg"] = angles
     else:
         E_lo = E_hi = E(GRID_NM)
     extra = {"diagnostics": diagnostics,
