@@ -639,6 +639,8 @@ def test_one_capture_of_a_mottled_body_fits_gamma_to_the_texels(tmp_path):
     plus 0.5 points, xfail above the 2 % target, as the project marks a case that does not meet its target. E is
     not bounded here: from one capture it stays off on a mottle (4.99° → 5.88°; RESULTS_textures.md, "Lamps in no
     library")."""
+    import math
+
     from reflectfit import painted
     from reflectfit.forward import simulate
     from reflectfit.pipeline.texture import estimate_texture
@@ -656,6 +658,16 @@ def test_one_capture_of_a_mottled_body_fits_gamma_to_the_texels(tmp_path):
     err, err_blocks = est.params.gamma / truth.gamma - 1, g_log[0] / truth.gamma - 1
     assert abs(err) <= 0.5 * abs(err_blocks), (err, err_blocks)
     assert abs(err) <= 0.0241 + 0.005, est.params.gamma                 # regression bound on the measured value
+    # what is left is said: γ's error within two of its standard errors (step 6d; measured z −0.6), and the truth
+    # within two half-widths of E's 68 % interval at ≥ 80 % of 400–700 nm (step 7's envelope over the estimator's
+    # other highlight colours; measured 0.95, the interval of the final y alone 0.64)
+    assert abs(math.log(1 + err)) <= 2 * est.params.stderr["gamma"] / est.params.gamma, est.params.stderr
+    iv = est.params.extra["illuminant_interval"]
+    wl, lo, hi = (np.asarray(iv[k], float) for k in ("wavelengths", "lower", "upper"))
+    vis = (wl >= 400) & (wl <= 700)
+    E, E_true = est.params.illuminant(wl), truth.illuminant(wl)
+    E_true = E_true * float(E[vis] @ E_true[vis] / (E_true[vis] @ E_true[vis]))
+    assert np.mean(np.abs(E_true - E)[vis] <= (hi - lo)[vis] + 1e-12) >= 0.8
     if abs(err) > 0.02:
         pytest.xfail(f"mottle from one capture: γ {100 * err:+.2f} % (target 2 %)")
 
@@ -743,3 +755,13 @@ def test_gamma_stderr_adds_the_disagreement_of_the_gamma_fits():
     assert t["fit_choice"] == 0.0 and t["perpendicular"] == 0.0
     assert math.isnan(gamma_stderr_terms(g, math.nan, passes=[], grids=[], highlight_fit="blocks",
                                          perpendicular=None)[0])
+
+
+def test_highlight_alternatives_for_the_interval():
+    """Step 7's envelope takes E from the geometric fit's y, the alternation's last and the blend's (when used)."""
+    from reflectfit.pipeline.texture import _highlight_alternatives
+
+    ys = [np.full(6, float(i)) for i in range(5)]          # fit, three passes, blend
+    assert [v[0] for v in _highlight_alternatives(ys, True)] == [0.0, 3.0, 4.0]
+    assert [v[0] for v in _highlight_alternatives(ys[:4], False)] == [0.0, 3.0]
+    assert _highlight_alternatives(ys[:1], False) == []
