@@ -99,9 +99,10 @@ def test_clipped_noise_no_alarm_when_binned(case):
 
 
 def test_textured_capture_offset_is_subtracted_before_the_texture(tmp_path):
-    """A black level left in a painted object's capture: the uniform fit's offset (found before it decides the
-    object is textured) is subtracted before the texture is fitted, warned about and recorded, and the texture is
-    the offset-free capture's (up to the offset's estimation error, ≈ 2e-5 of the brightest value)."""
+    """A black level left in a painted object's capture, whether the evidence decides it is textured or
+    ``--textured`` says so: the texture pipeline finds the offset in the dark pixels as the uniform one does,
+    subtracts it before fitting, warns and records it, and the texture is the offset-free capture's (up to the
+    offset's estimation error, ≈ 2e-5 of the brightest value)."""
     from test_pipeline_texture import _capture
 
     from reflectfit.forward import load_scene
@@ -111,8 +112,11 @@ def test_textured_capture_offset_is_subtracted_before_the_texture(tmp_path):
     camera = default_camera()
     offset = 0.02 * float(cap.max())
     runs = [estimate_object([c], [load_scene(str(scene), camera)], camera, saturation=info["saturation"] + offset,
-                            refine_texture=False, sharp_edges=False, progress=False) for c in (cap, cap + offset)]
-    clean, shifted = runs
+                            refine_texture=False, sharp_edges=False, progress=False, kind=kind)
+            for c, kind in ((cap, "auto"), (cap + offset, "auto"), (cap + offset, "textured"))]
+    clean, shifted, forced = runs
+    assert forced.params.textured and forced.params.gamma == shifted.params.gamma
+    assert forced.params.extra["diagnostics"]["offsets"][0]["subtracted"]
     assert clean.params.textured and shifted.params.textured
     off = shifted.params.extra["diagnostics"]["offsets"][0]
     assert off["subtracted"]

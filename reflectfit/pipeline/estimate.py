@@ -78,20 +78,9 @@ class TexturedObject(Exception):
     :class:`~.texture_decision.TextureEvidence`. The caller estimates a texture instead
     (:func:`reflectfit.pipeline.texture.estimate_texture`)."""
 
-    def __init__(self, evidence, offsets=None):
+    def __init__(self, evidence):
         super().__init__(evidence.describe())
         self.evidence = evidence
-        #: per capture, the :class:`~.offsets.OffsetEstimate` found in its dark pixels (or None): the texture is
-        #: fitted to the captures less the significant ones, as the uniform fit would have been
-        self.offsets = list(offsets) if offsets is not None else []
-
-
-def offset_warning(name, off):
-    """The warning for a significant offset ``off`` (:class:`~.offsets.OffsetEstimate`) of capture ``name``."""
-    return (f"{name}: the {off.count} dark pixels ({off.sources}) are not consistent with zero: per-band offset "
-            + ", ".join(f"{v:.3g}" for v in off.offset)
-            + f" (up to {100 * float(np.max(np.abs(off.relative))):.2g} % of the object's signal; a black level left "
-            "in, or ambient light); subtracted before fitting")
 
 
 class Progress:
@@ -342,7 +331,7 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
     from .geometric import ModelWeights
     from .geometry import pixel_geometry
     from .binning import bin_any, bin_image, binned_scene, refine_bin_factor, upsample
-    from .offsets import dark_pixels, estimate_offset
+    from .offsets import dark_pixels, estimate_offset, offset_warning
     from .regions import base_regions, detect_saturation, mark_highlights
 
     def report(stage, frac, msg=""):
@@ -472,7 +461,7 @@ def _estimate(captures, scenes, camera, *, saturation, mask, valid, progress, su
                 ev = texture_evidence(values, fit, geometry, rows, [c.shape for c in fit_captures])
                 evidence[:] = [ev]
                 if ev.textured and not refine_light:
-                    raise TexturedObject(ev, offsets)
+                    raise TexturedObject(ev)
             return run if texture_check else None
 
         # on an interreflecting scene the check waits for the values corrected for the indirect light (a

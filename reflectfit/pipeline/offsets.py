@@ -34,7 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["OffsetEstimate", "dark_pixels", "estimate_offset", "MARGIN_PX", "MIN_DARK_PIXELS", "SIGNIFICANCE",
+__all__ = ["OffsetEstimate", "dark_pixels", "estimate_offset", "offset_warning", "subtract_offsets", "MARGIN_PX", "MIN_DARK_PIXELS", "SIGNIFICANCE",
            "MIN_RELATIVE", "MIN_CLIPPED_SHARE"]
 
 #: Distance (pixels) a dark pixel keeps from any pixel that sees something lit.
@@ -202,3 +202,21 @@ def _censored(v):
     cov = pa * (1 - pb) / (n * fa * fb)
     wa, wb = zb / (zb - za), -za / (zb - za)
     return mu, math.sqrt(max(wa * wa * var_a + wb * wb * var_b + 2 * wa * wb * cov, 0.0))
+
+
+def subtract_offsets(captures, offsets):
+    """The captures (float64) less the offsets an estimate subtracted before fitting: ``offsets`` its
+    diagnostics' list of :meth:`OffsetEstimate.to_json` dicts (or None) per capture, or None."""
+    offsets = list(offsets or [])
+    offsets += [None] * (len(captures) - len(offsets))
+    return [np.asarray(c, np.float64) if o is None or not o.get("subtracted") else
+            np.asarray(c, np.float64) - np.asarray(o["offset"], np.float64)[None, None, :]
+            for c, o in zip(captures, offsets)]
+
+
+def offset_warning(name, off):
+    """The warning for a significant offset ``off`` (:class:`OffsetEstimate`) of capture ``name``."""
+    return (f"{name}: the {off.count} dark pixels ({off.sources}) are not consistent with zero: per-band offset "
+            + ", ".join(f"{v:.3g}" for v in off.offset)
+            + f" (up to {100 * float(np.max(np.abs(off.relative))):.2g} % of the object's signal; a black level left "
+            "in, or ambient light); subtracted before fitting")

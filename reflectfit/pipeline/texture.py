@@ -1372,9 +1372,12 @@ def _estimate_texture_direct(captures, scenes, camera, *, indirect_iterations=No
 
 
 def direct_captures(result, captures):
-    """The captures as the direct-light model of ``result`` sees them: minus the interreflected light its
-    indirect-light correction subtracted (:attr:`TextureEstimate.indirect_light`), else as they are (float64)."""
-    captures = [np.asarray(c, np.float64) for c in captures]
+    """The captures as the direct-light model of ``result`` sees them (float64): less the offsets it subtracted
+    (``diagnostics["offsets"]``, :func:`.offsets.subtract_offsets`) and minus the interreflected light its
+    indirect-light correction subtracted (:attr:`TextureEstimate.indirect_light`)."""
+    from .offsets import subtract_offsets
+
+    captures = subtract_offsets(captures, result.diagnostics.get("offsets"))
     if result.indirect_light is None:
         return captures
     return [c if ind is None else c - ind for c, ind in zip(captures, result.indirect_light)]
@@ -1421,11 +1424,12 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
     ``geometry``, when given, is the scenes' :func:`.geometry.pixel_geometry` of an earlier call (it depends on the
     scenes only, not on the captures)."""
     from ..forward import LoadedScene, load_scene
-    from ..forward.scene import require_uv
+    from ..forward.scene import interreflection_depth, require_uv
     from ..params import ModelParams
     from ..textures import ReflectanceTexture
     from .geometric import MIN_THETA_Q_SPAN_DEG, ModelWeights
     from .geometry import pixel_geometry
+    from .offsets import dark_pixels, estimate_offset, offset_warning
     from ..spectral.illuminant import estimate_illuminant
     from .regions import base_regions, detect_saturation
 
@@ -1471,6 +1475,16 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         raise InputError(f"{len(valids)} valid masks for {len(captures)} captures")
     regions = [base_regions(g, c, saturation=saturation, mask=m, valid=v)
                for g, c, m, v in zip(geometry, captures, masks, valids)]
+    # offsets (a black level left in, ambient light) from the pixels the scene predicts dark, subtracted as the
+    # uniform pipeline does (.offsets)
+    capture_offsets = []
+    for i, (s, r) in enumerate(zip(loaded, regions)):
+        dark, sources = dark_pixels(s, r, interreflecting=interreflection_depth(s) is not None)
+        off = estimate_offset(captures[i], dark, r.object & ~r.saturated, sources=sources)
+        capture_offsets.append(off)
+        if off is not None and off.significant:
+            captures[i] = captures[i] - off.offset[None, None, :]
+            warnings.append(offset_warning(names[i], off))
     rows = [r.rows(g) for r, g in zip(regions, geometry)]
     for name, c, r in zip(names, captures, regions):
         obj_values = c[r.object]
@@ -1857,6 +1871,7 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
         "model_evaluations": fit.calls,
         "blend_interface": None if blend is None else dict(blend.summary(), used=bool(blend.usable())),
         "gamma_stderr_terms": se_terms,
+        "offsets": [None if o is None else o.to_json() for o in capture_offsets],
         "gamma_perpendicular": None if perp is None else {
             k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in perp.items()},
     }

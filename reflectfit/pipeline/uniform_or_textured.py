@@ -8,8 +8,6 @@ default, :mod:`.texture_edges`); ``kind`` forces either. :func:`write_object_out
 of whichever it is.
 """
 
-import numpy as np
-
 from ..errors import InputError
 
 __all__ = ["estimate_object", "write_object_outputs", "check_options", "texture_memory_bytes", "KINDS",
@@ -88,7 +86,7 @@ def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None,
         ``result.params.textured`` for a texture.
     """
     from ..forward.scene import has_uv
-    from .estimate import TexturedObject, estimate, offset_warning
+    from .estimate import TexturedObject, estimate
 
     notices = notices if notices is not None else []
     texture_options = check_options(kind, texture_size=texture_size, materials=materials,
@@ -97,13 +95,13 @@ def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None,
     with_uv = all(has_uv(s) for s in scenes)
     if kind != "textured" and not with_uv and texture_options:
         raise InputError(f"{texture_options[0]} applies to a textured estimate (the object needs UV coordinates)")
-    evidence, offsets = None, []
+    evidence = None
     if kind != "textured":
         try:
             result = estimate(captures, scenes, camera, progress=progress,
                               texture_check=with_uv and kind == "auto", **options)
         except TexturedObject as found:
-            evidence, offsets = found.evidence, found.offsets
+            evidence = found.evidence
             notices.append(f"textured object: {evidence.describe()}; estimating a reflectance texture (--uniform "
                            "for one reflectance)")
         else:
@@ -117,15 +115,8 @@ def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None,
                                           "(one reflectance; its body colour does not vary beyond the noise); give "
                                           "--textured to force a texture")
             return result
-    # the offsets the uniform fit found in the dark pixels (a black level left in, ambient light; .offsets) are
-    # subtracted before the texture is fitted, as they would have been before the uniform fit
-    names = list(options.get("capture_names") or [f"capture {i + 1}" for i in range(len(captures))])
-    subtract = [o if o is not None and o.significant else None for o in offsets]
-    subtract += [None] * (len(captures) - len(subtract))
-    fitted = [c if o is None else np.asarray(c, np.float64) - o.offset[None, None, :]
-              for c, o in zip(captures, subtract)]
     try:
-        tex = _texture(fitted, scenes, camera, texture_size, materials, refine_texture, progress, options,
+        tex = _texture(captures, scenes, camera, texture_size, materials, refine_texture, progress, options,
                        sharp_edges=sharp_edges)
     except InputError as e:
         if kind == "textured":
@@ -137,9 +128,6 @@ def estimate_object(captures, scenes, camera, *, kind="auto", texture_size=None,
         return result
     if evidence is not None:
         tex.params.extra.setdefault("diagnostics", {})["texture_evidence"] = evidence.to_json()
-    if offsets:
-        tex.params.extra.setdefault("diagnostics", {})["offsets"] = [None if o is None else o.to_json() for o in offsets]
-        tex.warnings[:0] = [offset_warning(name, o) for name, o in zip(names, subtract) if o is not None]
     if materials is not None:
         from .texture_materials import apply_materials
 
@@ -224,11 +212,10 @@ def write_object_outputs(result, captures, camera, out):
     if result.params.textured:
         from .texture_report import write_texture_outputs
 
+        from .offsets import subtract_offsets
+
         # the captures as fitted: less the offsets subtracted before the fit (diagnostics "offsets")
-        offsets = (result.params.extra or {}).get("diagnostics", {}).get("offsets") or []
-        captures = [c if o is None or not o.get("subtracted") else np.asarray(c, np.float64)
-                    - np.asarray(o["offset"], np.float64)[None, None, :]
-                    for c, o in zip(captures, offsets + [None] * (len(captures) - len(offsets)))]
+        captures = subtract_offsets(captures, (result.params.extra or {}).get("diagnostics", {}).get("offsets"))
         return write_texture_outputs(result, captures, result.scenes, camera, out)
     from .report import write_outputs
 
