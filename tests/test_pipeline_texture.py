@@ -697,14 +697,17 @@ def test_report_says_whether_the_illuminant_was_estimated_given_or_assumed():
 
     from reflectfit.pipeline.texture_report import _report_md
 
-    def report(source):
+    def report(source, alternatives=None):
         params = SimpleNamespace(alpha=0.3, beta=2.0, gamma=0.12, n=1.5, stderr={}, determined={}, extra={})
         d = {"texture_size": [8, 4], "texels_seen": 20, "colour_clusters": 3, "illuminant_family": None,
-             "highlight_pixels": 50, "theta_q_span_deg": 1.0, "blend_interface": None, "illuminant_source": source}
+             "highlight_pixels": 50, "theta_q_span_deg": 1.0, "blend_interface": None, "illuminant_source": source,
+             "illuminant_interval_alternatives_deg": alternatives}
         result = SimpleNamespace(params=params, diagnostics=d, timings={}, warnings=[], materials=None)
         return _report_md(result, [0.03], {"median": 0.5, "p95": 1.0}, ["params.json"])
 
     assert "Illuminant E(λ): estimated from the highlight; its 68 % interval" in report("estimated")
+    assert "other estimates of the highlight colour" not in report("estimated")
+    assert "other estimates of the highlight colour (11.3°, 2.1° from this E" in report("estimated", [11.31, 2.06])
     assert "Illuminant E(λ): given (--illuminant; only its scale estimated)." in report("given")
     assert "Illuminant E(λ): assumed (the scene file's point-emitter intensity" in report("assumed")
 

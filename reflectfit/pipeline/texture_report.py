@@ -255,7 +255,8 @@ def _report_md(result, quality, de_stats, files):
     source = d.get("illuminant_source", "estimated")
     lines += [decision,
               f"Illuminant E(λ): {ILLUMINANT_SOURCE_WORDS.get(source, source)}"
-              + ("; its 68 % interval is params.json's illuminant_interval." if source == "estimated" else ".")
+              + ("; its 68 % interval is params.json's illuminant_interval" + _alternatives_words(d) + "."
+                 if source == "estimated" else ".")
               + " Reflectance: the texture, estimated (no per-texel interval).",
               f"Illuminant family: {d.get('illuminant_family')}. Highlight pixels: {d['highlight_pixels']}, "
               f"θQ span {d['theta_q_span_deg']:.1f}°."] + body_note + ["",
@@ -295,6 +296,16 @@ def _report_md(result, quality, de_stats, files):
         lines += ["Warnings:", ""] + [f"- {w}" for w in result.warnings] + [""]
     lines += ["Files: " + ", ".join(files), ""]
     return "\n".join(lines)
+
+
+def _alternatives_words(d):
+    """report.md's words on the estimator's other highlight colours that widened E's interval (step 7)."""
+    angles = d.get("illuminant_interval_alternatives_deg") or []
+    if not angles:
+        return ""
+    return (", widened to hold E from the estimator's other estimates of the highlight colour ("
+            + ", ".join(f"{a:.1f}°" for a in angles) + " from this E: a body varying under the highlight shows as "
+            "their disagreement)")
 
 
 def write_texture_outputs(result, captures, scenes, camera, out_dir):
