@@ -673,22 +673,26 @@ def test_one_capture_of_a_mottled_body_fits_gamma_to_the_texels(tmp_path):
 
 
 def test_report_says_when_gamma_was_refitted_to_the_texels():
-    """report.md gives the highlight fit's γ and the refitted one when the refit to the texels' body moved γ, and
-    says whose standard error the table shows; nothing when it did not move."""
+    """report.md gives the highlight fit's γ and the refitted one when the refit to the texels' body moved γ
+    (nothing when it did not move), and what γ's standard error combines (step 6d) when the terms are given."""
     from types import SimpleNamespace
 
     from reflectfit.pipeline.texture_report import _report_md
 
-    def report(g_log):
+    def report(g_log, terms=None):
         params = SimpleNamespace(alpha=0.3, beta=2.0, gamma=g_log[-1], n=1.5, stderr={}, determined={}, extra={})
         d = {"texture_size": [8, 4], "texels_seen": 20, "colour_clusters": 3, "illuminant_family": "daylight",
-             "highlight_pixels": 50, "theta_q_span_deg": 1.0, "blend_interface": None, "gamma_iterations": g_log}
+             "highlight_pixels": 50, "theta_q_span_deg": 1.0, "blend_interface": None, "gamma_iterations": g_log,
+             "gamma_stderr_terms": terms}
         result = SimpleNamespace(params=params, diagnostics=d, timings={}, warnings=[], materials=None)
         return _report_md(result, [0.03], {"median": 0.5, "p95": 1.0}, ["params.json"])
 
     moved = report([0.11286, 0.1170, 0.11819])
     assert "0.11286 rad from the highlight fit" in moved and "0.11819 rad (+4.72 %)" in moved, moved
     assert "refitted" not in report([0.12, 0.12, 0.12]) and "refitted" not in report([0.12])
+    assert "combines" not in report([0.12])
+    said = report([0.12], {"curvature": 0.004, "texel_refit": 0.0, "fit_choice": 0.02, "perpendicular": 0.0})
+    assert "the fit's noise 0.40 %" in said and "the block grids' distance 2.00 %" in said, said
 
 
 def test_report_says_whether_the_illuminant_was_estimated_given_or_assumed():

@@ -225,8 +225,15 @@ def _report_md(result, quality, de_stats, files):
     g_log = d.get("gamma_iterations") or []
     if len(g_log) > 1 and g_log[-1] != g_log[0]:
         lines += ["", f"γ: {g_log[0]:.5g} rad from the highlight fit, refitted to the body the texels predict under "
-                  f"the highlight: {g_log[-1]:.5g} rad ({100 * (g_log[-1] / g_log[0] - 1):+.2f} %). Its standard error "
-                  "above is the highlight fit's."]
+                  f"the highlight: {g_log[-1]:.5g} rad ({100 * (g_log[-1] / g_log[0] - 1):+.2f} %)."]
+    terms = d.get("gamma_stderr_terms")
+    if terms:
+        words = {"curvature": "the fit's noise", "texel_refit": "the refit's movement",
+                 "fit_choice": "the block grids' distance", "perpendicular": "the perpendicular fit's excess"}
+        lines += ["", "γ's standard error above combines, in quadrature (relative): "
+                  + ", ".join(f"{words[k]} {100 * v:.2f} %" for k, v in terms.items()
+                              if k in words and v is not None and v == v)
+                  + " (the disagreement of the estimator's own γ fits; docs/textures.md)."]
     W, H = d["texture_size"]
     evidence = d.get("texture_evidence", p.extra.get("diagnostics", {}).get("texture_evidence"))
     if evidence is not None:
