@@ -1775,8 +1775,8 @@ def _estimate_texture(captures, scenes, camera, *, saturation=None, mask=None, v
             # γ too is fitted to the highlights with that body (a 1-D search about the current γ): with several
             # captures the texels under one highlight are seen without it in another; with one, the body under
             # it is the planes' prediction from the body round it, which follows a body varying inside the block
-            # fit's blocks better than their affine bodies do. The γ standard error reported stays the block
-            # fit's (se_gamma above)
+            # fit's blocks better than their affine bodies do. γ's standard error is the block fit's curvature
+            # term (se_gamma above) with the refit's movement among the disagreements of step 6d
             gamma, B = _gamma_from_texels(fit, use, w, resid, gamma, n)
             gamma_log.append(float(gamma))
         y = np.maximum((w[use] * B[use]) @ resid / max(float(np.sum(w[use] * B[use] ** 2)), 1e-300), 0.0)
