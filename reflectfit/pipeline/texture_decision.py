@@ -74,6 +74,9 @@ MAX_INTERFACE_SHARE = 0.05
 FALLBACK_INTERFACE_SHARE = 1.0
 #: When even that leaves no window, regions of the image (of at least this share of the lit pixels) are compared.
 REGION_MIN_SHARE = 0.005
+#: Whether the level of log(m / model) is first cleared of what a displaced light explains (its first-order change
+#: of the shading, fitted by least squares on the tested pixels).
+PROJECT_LIGHT = True
 
 
 @dataclass
@@ -145,9 +148,30 @@ def _log_ratio_images(values, fit, geometry, rows, shapes, max_interface=MAX_INT
         ok &= np.all(v > 0, axis=1) & np.all(pred > 0, axis=1)
         img = np.full((shape[0], shape[1], v.shape[1]), np.nan)
         pix = g.pixels[rr][ok]
-        img[pix[:, 0], pix[:, 1]] = np.log(v[ok] / pred[ok])
+        q = np.log(v[ok] / pred[ok])
+        if PROJECT_LIGHT and np.count_nonzero(ok) > 20:
+            q = q - _light_level(g, rr, A, ok, q.mean(axis=1))[:, None]
+        img[pix[:, 0], pix[:, 1]] = q
         images.append(img)
     return images
+
+
+def _light_level(g, rr, A, ok, level):
+    """The part of ``level`` (the mean over bands of log(m / model) on the pixels ``ok``) that moving the point
+    lights explains to first order: d log A_p / dL · δL, with A_p = ⟨Σ_l V cosθ_i / d²⟩ and
+    ∂(cosθ_i / d²)/∂L = (n − 3 cosθ_i l̂) / d³, δL (3 per light) and a constant fitted by least squares."""
+    n = np.asarray(g.normal[rr][ok], np.float64)                         # (N, S, 3)
+    l = np.asarray(g.light_dir[rr][ok], np.float64)                      # (N, S, L, 3)
+    d = np.asarray(g.light_distance[rr][ok], np.float64)                 # (N, S, L)
+    vis = np.asarray(g.visible[rr][ok], bool)
+    cos = np.einsum("nsk,nslk->nsl", n, l)
+    dA = np.where(vis[..., None], (n[:, :, None, :] - 3.0 * cos[..., None] * l) / np.maximum(d, 1e-12)[..., None] ** 3,
+                  0.0).mean(axis=1)                                       # (N, L, 3)
+    J = dA.reshape(dA.shape[0], -1) / np.maximum(A[ok], 1e-300)[:, None]
+    X = np.column_stack([np.ones(J.shape[0]), J])
+    scale = np.maximum(np.abs(X).max(axis=0), 1e-300)
+    coef, *_ = np.linalg.lstsq(X / scale, level, rcond=None)
+    return (J / scale[1:]) @ coef[1:]
 
 
 def _split(d):
