@@ -10,9 +10,13 @@ Uniform captures, which must be called uniform:
 * benchmarks/bench_scaling.py's noisy sphere at 160×120, 256×192, 640×480 and 1392×1040 (32–256 spp: per-band
   Monte Carlo noise of up to 14 % per pixel at 32 spp).
 
-Painted captures, which must be called textured: benchmarks/bench_textures.py's seven painted spheres (256×192,
+Painted captures, which must be called textured: benchmarks/bench_textures.py's painted spheres (256×192,
 256 spp, full well 8000 e⁻, read 3 e⁻) and three more with small colour differences: two similar reds (moderate red
-/ red), four light warm colours with smooth boundaries, and four greys of one chromaticity (neutral 5 … white 9.5).
+/ red), four light warm colours with smooth boundaries, and four greys of one chromaticity (neutral 5 … white 9.5);
+and five patterns of greys only (×1.5–×3 apart, most of them soft).
+
+Frames not flat-fielded (the noisy 256×192 sphere with a radial fall-off of 10 % and 20 % at the corners) and a
+light stated 15 % and 20 % off are uniform captures too.
 
 Each capture goes through ``estimate(..., texture_check=True)`` with the refinement and the light check off (the
 decision comes before both); the table gives the decision, the share of windows that differ, the 97th percentiles of
@@ -42,6 +46,14 @@ EXTRA_PAINTED = [
     ("light-warm-smooth", "four", ["light skin", "orange yellow", "yellow", "orange"], 0.05, "extra"),
     ("greys", "stripes", ["neutral 5 (.70 D)", "neutral 6.5 (.44 D)", "neutral 8 (.23 D)", "white 9.5 (.05 D)"],
      0.0, "extra"),
+    # level-only patterns (greys of one chromaticity, ×1.5–×3 apart), soft: added with the displaced-light
+    # projection (fifteenth session), after a soft mottle of two dark greys was called uniform
+    ("greys-mottle-soft", "mottle-b", ["neutral 5 (.70 D)", "neutral 6.5 (.44 D)"], 2.0, "grey-level"),
+    ("dark-greys-mottle", "mottle-b", ["black 2 (1.5 D)", "neutral 3.5 (1.05 D)"], 1.0, "grey-level"),
+    ("greys-disc-soft", "disc", ["neutral 6.5 (.44 D)", "neutral 8 (.23 D)"], 0.05, "grey-level"),
+    ("greys-stripes-soft", "stripes", ["neutral 3.5 (1.05 D)", "neutral 5 (.70 D)", "neutral 3.5 (1.05 D)",
+                                       "neutral 5 (.70 D)"], 0.05, "grey-level"),
+    ("whites-two", "two", ["white 9.5 (.05 D)", "neutral 8 (.23 D)"], 0.0, "grey-level"),
 ]
 
 
@@ -86,7 +98,7 @@ def uniform_captures(tmp, quick):
         true_path = tmp / f"true_{W}.xml"
         true_path.write_text(bl.scene(W, H, light=light))
         img, _, _ = simulate(str(true_path), cam, near, spp=256, seed=5)
-        for frac in (0.04, 0.10):
+        for frac in (0.04, 0.10) if quick else (0.04, 0.10, 0.15, 0.20):
             off = frac * np.linalg.norm(light) * np.array([0.6, -0.6, 0.53]) / np.linalg.norm([0.6, -0.6, 0.53])
             wrong = tmp / f"wrong_{frac}_{W}.xml"
             wrong.write_text(bl.scene(W, H, light=light + off))
@@ -97,6 +109,13 @@ def uniform_captures(tmp, quick):
         spp = make_capture(scene, cam, st, tmp / f"scaling_{W}.exr", seed=1)
         img = read_bands(tmp / f"scaling_{W}.exr", cam.band_names).astype(np.float64)
         yield f"noisy sphere {W}×{H} ({spp} spp)", [img], [load_scene(str(scene), cam)], cam, None
+        if W == 256 and not quick:
+            # a frame not flat-fielded: the lens's fall-off, 1 − v (r / r_corner)², v the corners' loss
+            yy, xx = np.mgrid[0:H, 0:W]
+            r2 = ((xx + 0.5 - W / 2) ** 2 + (yy + 0.5 - H / 2) ** 2) / ((W / 2) ** 2 + (H / 2) ** 2)
+            for v in (0.1, 0.2):
+                yield (f"noisy sphere {W}×{H}, vignetting {100 * v:.0f} % at the corners", [img * (1 - v * r2)[..., None]],
+                       [load_scene(str(scene), cam)], cam, None)
 
 
 def painted_captures(tmp, quick):

@@ -56,7 +56,7 @@ WINDOW_PX = 5
 #: (≈ 5 %: about one to two CIEDE2000 units).
 CHROMA_LOG_DIFF = 0.05
 #: A window's level deviation (mean over bands of log x) that counts as another colour (×1.5).
-LEVEL_LOG_DIFF = 0.4
+LEVEL_LOG_DIFF = 0.2
 #: Share of the windows that must differ for the object to count as textured.
 MIN_SHARE = 0.03
 #: Quantile of χ²(K) a window's deviation must exceed, in units of its noise.
