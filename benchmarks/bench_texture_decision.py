@@ -23,7 +23,7 @@ decision comes before both); the table gives the decision, the share of windows 
 their chromatic and level deviations, the bin factor of the fit and the time to the decision (the classical fit
 included; the test itself is a few tens of milliseconds).
 
-    python benchmarks/bench_texture_decision.py [--quick]
+    python benchmarks/bench_texture_decision.py [--quick] [--only uniform|textured]
 """
 
 import argparse
@@ -126,8 +126,9 @@ def painted_captures(tmp, quick):
     from reflectfit.sensors import default_camera
 
     cam = default_camera()
-    scene = ROOT / "scenes" / "painted_sphere.xml"
-    for name, pattern, colours, softness, _ in (CASES[:2] + EXTRA_PAINTED[:1] if quick else CASES + EXTRA_PAINTED):
+    for name, pattern, colours, softness, _, *scene_name in (CASES[:2] + EXTRA_PAINTED[:1] if quick
+                                                              else CASES + EXTRA_PAINTED):
+        scene = ROOT / "scenes" / (scene_name[0] if scene_name else "painted_sphere.xml")
         tex, _ = painted.painted_texture(pattern, colours, size=(512, 256), softness=softness)
         truth = painted.textured_params(tmp / f"{name}_truth.exr", tex)
         cap, _, info = simulate(scene, cam, truth, spp=256, seed=0, full_well=8000, read_noise=3)
@@ -137,6 +138,8 @@ def painted_captures(tmp, quick):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="the quick accuracy set and fewer sizes")
+    ap.add_argument("--only", choices=("uniform", "textured"), default=None,
+                    help="run only the captures that should be called this")
     args = ap.parse_args(argv)
     print("| capture | should be | called | share differing | chroma p97 | level p97 | bins | s |")
     print("|---|---|---|---|---|---|---|---|")
@@ -144,6 +147,8 @@ def main(argv=None):
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         for kind, source in (("uniform", uniform_captures), ("textured", painted_captures)):
+            if args.only not in (None, kind):
+                continue
             for name, caps, scenes, cam, sat in source(tmp, args.quick):
                 ev, bins, dt = decide(caps, scenes, cam, sat)
                 called = "textured" if ev["textured"] else "uniform"

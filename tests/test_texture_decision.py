@@ -19,28 +19,53 @@ X = np.array([0.2, 0.3, 0.5, 0.6, 0.55, 0.4])      # body band values of the dom
 Y = np.full(6, 0.8)                                 # interface band values
 
 
-def _fit(colour_of, *, rel_noise=(0.02,) * 6, seed=0, level=None, log_noise=False, broad=False, interface=None):
-    """values, fit, geometry, rows, shapes for the disc; ``colour_of(i, j)`` gives a pixel's body colour."""
+LIGHT = np.array([3.0, 2.5, 5.0])
+
+
+def _shading(pos, nrm, light):
+    """(A, light_dir, light_distance, visible) of a point light at ``light``: A = max(cosθ_i, 0) / d²."""
+    v = light[None, :] - pos
+    d = np.linalg.norm(v, axis=1)
+    ldir = v / d[:, None]
+    cos = np.sum(nrm * ldir, axis=1)
+    return np.maximum(cos, 0.0) / d ** 2, ldir, d, cos > 0
+
+
+def _fit(colour_of, *, rel_noise=(0.02,) * 6, seed=0, level=None, log_noise=False, broad=False, interface=None,
+         light_error=None):
+    """values, fit, geometry, rows, shapes for the disc; ``colour_of(i, j)`` gives a pixel's body colour. The
+    geometry is a unit sphere seen along −z with a point light at :data:`LIGHT`; the body weight A is a smooth
+    made-up shading lit everywhere, except with ``light_error``: then A is the light's own (max(cosθ_i, 0) / d²)
+    and the truth's light is moved by ``light_error`` (the fit's A keeps :data:`LIGHT`: a light stated off its
+    place)."""
     rng = np.random.default_rng(seed)
     ii, jj = np.mgrid[0:N, 0:N]
     r2 = ((ii - N / 2 + 0.5) ** 2 + (jj - N / 2 + 0.5) ** 2) / (N / 2) ** 2
     inside = r2 < 1.0
     pix = np.stack([ii[inside], jj[inside]], axis=1)
     nz = np.sqrt(1.0 - r2[inside])
-    A = np.clip(0.3 + 0.7 * nz * (0.6 + 0.4 * (jj[inside] / N)), 0, None)
+    nrm = np.stack([(jj[inside] - N / 2 + 0.5) / (N / 2), -(ii[inside] - N / 2 + 0.5) / (N / 2), nz], axis=1)
+    A, ldir, dist, vis = _shading(nrm, nrm, LIGHT)
+    scale = 1.0 / A.max()
+    A = A * scale
+    if light_error is None:
+        A = A_true = np.clip(0.3 + 0.7 * nz * (0.6 + 0.4 * (jj[inside] / N)), 0, None)
+    else:
+        A_true = _shading(nrm, nrm, LIGHT + np.asarray(light_error))[0] * scale
     B = 2.0 * np.exp(-((ii[inside] - 20) ** 2 + (jj[inside] - 40) ** 2) / 8.0)
     if broad:                                       # a flat object's lobe: 20–50 % of the body everywhere
         B = A * X.sum() / Y.sum() * (0.2 + 0.3 * np.exp(-r2[inside]))
     if interface is not None:                       # the fitted interface, over this share of the body
         B = A * X.sum() / Y.sum() * interface * (1.0 + 0.5 * np.exp(-r2[inside]))
     xs = np.array([colour_of(i, j) for i, j in pix])
-    truth = A[:, None] * xs + B[:, None] * Y[None, :]
+    truth = A_true[:, None] * xs + B[:, None] * Y[None, :]
     if level is not None:
         truth = truth * level(pix[:, 0], pix[:, 1])[:, None]
     eps = rng.normal(size=truth.shape) * np.asarray(rel_noise)[None, :]
     values = truth * (np.exp(eps) if log_noise else 1.0 + eps)
     fit = SimpleNamespace(x=X, y=Y, body=[A], interface=[B])
-    geometry = [SimpleNamespace(pixels=pix)]
+    geometry = [SimpleNamespace(pixels=pix, normal=nrm[:, None, :], light_dir=ldir[:, None, None, :],
+                                light_distance=dist[:, None, None], visible=vis[:, None, None])]
     return [values], fit, geometry, [np.arange(len(pix))], [(N, N, 6)]
 
 
@@ -62,11 +87,38 @@ def test_two_colours_are_textured():
     assert ev.textured and 0.3 < ev.share < 0.7, ev
 
 
-def test_smooth_shading_error_is_not_a_texture():
-    """A smooth level error of ±20 % over the object (a light stated off its position leaves up to 0.22 in log):
-    below the level threshold (×1.5), so uniform."""
-    ev = TD.texture_evidence(*_fit(lambda i, j: X, level=lambda i, j: 1.0 + 0.2 * (j - N / 2) / (N / 2)))
-    assert not ev.textured and ev.share == 0.0, ev
+def test_a_light_stated_off_its_place_is_not_a_texture():
+    """The light stated 10 % and 20 % of its distance off its true place: the shading's level error (up to 0.5 in
+    log at 20 % on this disc) is what moving the light explains, projected out before the level threshold
+    (×1.22), so uniform; without the projection the 20 % light would be called textured."""
+    d = np.linalg.norm(LIGHT)
+    for frac in (0.1, 0.2):
+        data = _fit(lambda i, j: X, light_error=frac * d * np.array([0.6, -0.6, 0.53]) / np.linalg.norm([0.6, -0.6, 0.53]))
+        ev = TD.texture_evidence(*data)
+        assert not ev.textured and ev.share == 0.0 and ev.level_p97 < 0.05, (frac, ev)
+    try:
+        TD.PROJECT_LIGHT = False
+        assert TD.texture_evidence(*data).textured
+    finally:
+        TD.PROJECT_LIGHT = True
+
+
+def test_a_level_only_mottle_is_textured():
+    """Two greys ×1.45 apart in a mottle (a level-only pattern: the soft dark-grey mottle of
+    benchmarks/probe_texture_geometry.py case 19 was called uniform under the former ×1.5 threshold): textured
+    at ×1.22, uniform at the former threshold."""
+    def colour(i, j):
+        w = 0.5 * (1.0 + np.tanh(3.0 * np.sin(i / 7.0) * np.cos(j / 9.0)))
+        return X * (1.0 + 0.45 * w)
+
+    data = _fit(colour)
+    ev = TD.texture_evidence(*data)
+    assert ev.textured and ev.share > 0.1, ev
+    try:
+        TD.LEVEL_LOG_DIFF = 0.4
+        assert not TD.texture_evidence(*data).textured
+    finally:
+        TD.LEVEL_LOG_DIFF = 0.2
 
 
 def test_grey_print_on_a_paint_is_textured():

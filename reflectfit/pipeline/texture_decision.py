@@ -149,7 +149,7 @@ def _log_ratio_images(values, fit, geometry, rows, shapes, max_interface=MAX_INT
         img = np.full((shape[0], shape[1], v.shape[1]), np.nan)
         pix = g.pixels[rr][ok]
         q = np.log(v[ok] / pred[ok])
-        if PROJECT_LIGHT and np.count_nonzero(ok) > 20:
+        if PROJECT_LIGHT and np.count_nonzero(ok) > 20 and hasattr(g, "light_dir"):
             q = q - _light_level(g, rr, A, ok, q.mean(axis=1))[:, None]
         img[pix[:, 0], pix[:, 1]] = q
         images.append(img)
