@@ -28,18 +28,24 @@ body variation shows there at half its contrast or more. When even that leaves n
 interface outweighs the body everywhere), the regions the image falls into (:func:`.texture._region_segments` on
 log(m/A), each band's noise measured on the neighbour differences) are compared instead: each region of at least
 :data:`REGION_MIN_SHARE` of the lit pixels has the median log(m/A) of its pixels as its colour, and the share of
-the lit pixels in regions that differ from the largest, by the chromatic or level threshold, decides.
+the lit pixels in regions that differ from the largest, by the chromatic threshold or the level threshold
+:data:`REGION_LEVEL_LOG_DIFF`, decides.
 
-The level threshold is high because a light stated off its true position leaves a smooth level error in the
-uniform fit's shading (a point light stated 10 % of its distance off: level deviation 0.22 at the 97th
-percentile, chromatic 0.010; benchmarks/RESULTS_textures.md), while a print on a paint (black on white) differs by
-a factor of several. A grey-only pattern whose greys differ by less than ×1.5 is therefore called uniform, and so is
-a pattern covering less than 3 % of the lit surface.
+**A light stated off its true position** leaves a smooth level error in the uniform fit's shading (a point light
+stated 10 % of its distance off: level deviation 0.22 at the 97th percentile, chromatic 0.010), which a level
+threshold of ×1.5 was once set above, so that a grey-only pattern whose greys differed by less than that was called
+uniform. Before the windows are formed, the level of log(m / model) (its mean over the bands) is cleared of what
+moving the point lights explains to first order (:data:`PROJECT_LIGHT`, :func:`_light_level`: the change of
+A_p = ⟨Σ V cosθ_i / d²⟩ with each light's position, d log A_p / dL, fitted with a constant by least squares on the
+tested pixels and subtracted from every band). Lights stated 4–20 % off then leave level deviations of at most 0.06
+at the 97th percentile, and the level threshold is ×1.22 (:data:`LEVEL_LOG_DIFF`; benchmarks/RESULTS_textures.md,
+"Uniform or textured: a displaced light projected out"). A pattern covering less than 3 % of the lit surface is
+called uniform.
 
-Measured (benchmarks/bench_texture_decision.py, RESULTS_textures.md): 35 uniform captures (the accuracy table's
-cases, noisy and clipped, two lights, a vase with interreflections, area lamps, lights stated 4 % and 10 % off,
-the scaling benchmark's noisy 160×120 … 1392×1040 spheres): share 0 on every one; 10 painted spheres: shares
-0.44–0.82. The thresholds were set on these captures.
+Measured (benchmarks/bench_texture_decision.py, RESULTS_textures.md): 41 uniform captures (the accuracy table's
+cases, noisy and clipped, two lights, a vase with interreflections, area lamps, lights stated 4–20 % off, frames
+with a 10–20 % fall-off to the corners, the scaling benchmark's noisy 160×120 … 1392×1040 spheres): shares of at
+most 0.009; the painted spheres textured. The thresholds were set on these captures.
 """
 
 import math
@@ -47,7 +53,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["TextureEvidence", "texture_evidence", "WINDOW_PX", "CHROMA_LOG_DIFF", "LEVEL_LOG_DIFF", "MIN_SHARE",
+__all__ = ["TextureEvidence", "texture_evidence", "WINDOW_PX", "CHROMA_LOG_DIFF", "LEVEL_LOG_DIFF",
+           "REGION_LEVEL_LOG_DIFF", "PROJECT_LIGHT", "MIN_SHARE",
            "SIGNIFICANCE", "MIN_BODY_SHARE", "MAX_INTERFACE_SHARE", "FALLBACK_INTERFACE_SHARE", "REGION_MIN_SHARE"]
 
 #: Side of the averaging window (pixels of the fitted image; a binned fit's bins).
@@ -55,8 +62,12 @@ WINDOW_PX = 5
 #: A window's chromatic deviation (RMS over bands of log x minus its band mean) that counts as another colour
 #: (≈ 5 %: about one to two CIEDE2000 units).
 CHROMA_LOG_DIFF = 0.05
-#: A window's level deviation (mean over bands of log x) that counts as another colour (×1.5).
+#: A window's level deviation (mean over bands of log x, after :data:`PROJECT_LIGHT`) that counts as another
+#: colour (×1.22): the smallest of 0.3, 0.25 and 0.2 at least twice the largest 97th-percentile level deviation of
+#: the uniform captures of bench_texture_decision.py with the projection (0.019; rule set before they ran).
 LEVEL_LOG_DIFF = 0.2
+#: The level threshold of the region comparison (no projection there: its colours are medians of log(m/A)) (×1.5).
+REGION_LEVEL_LOG_DIFF = 0.4
 #: Share of the windows that must differ for the object to count as textured.
 MIN_SHARE = 0.03
 #: Quantile of χ²(K) a window's deviation must exceed, in units of its noise.
@@ -238,7 +249,7 @@ def _region_evidence(values, fit, geometry, rows, shapes, K):
     """The evidence from the regions of one body colour (:func:`.texture._region_segments`, grown on log(m/A) with
     each band's noise measured on the neighbour differences), without the uniform fit's interface: each region of
     at least :data:`REGION_MIN_SHARE` of the lit pixels has the median log(m/A) of its pixels as its colour, and a
-    region differs from the largest by the window test's chromatic or level threshold."""
+    region differs from the largest by the window test's chromatic threshold or :data:`REGION_LEVEL_LOG_DIFF`."""
     from types import SimpleNamespace
 
     from .texture import _region_segments
@@ -265,7 +276,7 @@ def _region_evidence(values, fit, geometry, rows, shapes, K):
     colours = np.stack([np.median(X[(labels == b) & lit], axis=0) for b in big])
     dev = colours - colours[int(np.argmax(counts[big]))][None, :]
     level, chroma = _split(dev)
-    differs = (chroma > CHROMA_LOG_DIFF) | (np.abs(level) > LEVEL_LOG_DIFF)
+    differs = (chroma > CHROMA_LOG_DIFF) | (np.abs(level) > REGION_LEVEL_LOG_DIFF)
     share = float(np.sum(counts[big][differs]) / lit.sum())
     return TextureEvidence(share > MIN_SHARE, share, int(big.size), float(np.max(chroma)),
                            float(np.max(np.abs(level))), [math.nan] * K, math.nan, "regions")
