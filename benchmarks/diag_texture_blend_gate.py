@@ -25,9 +25,9 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 
 def one(name, tmp):
     """(y given to step 6c, BlendFit or None, true band vector) for one case."""
+    import probe_texture_geometry as pt
+
     from reflectfit.pipeline import texture
-    from reflectfit.sensors import default_camera
-    from reflectfit.spectra import GRID_NM, named_illuminant
     from reflectfit.spectral import common as sc
 
     seen = {}
@@ -38,21 +38,8 @@ def one(name, tmp):
         seen["fit"] = original(*args, **kwargs)
         return seen["fit"]
 
-    if name.startswith("probe"):
-        import probe_texture_geometry as pt
-
-        m = pt.make_capture(pt.draw(int(name[5:])), tmp)
-        cap, scene, cam, sat = m["cap"], m["scene"], m["cam"], m["info"]["saturation"]
-        E = (named_illuminant(m["lamp"]) if isinstance(m["lamp"], str) else m["lamp"])(GRID_NM)
-    else:
-        import bench_textures as bt
-
-        case = next(c for c in bt.CASES if c[0] == name)
-        scene_name = case[5] if len(case) > 5 else "painted_sphere.xml"
-        cam = default_camera()
-        scene, _, truth, cap, info = bt.capture(name, case[1], case[2], case[3], tmp, scene_name=scene_name,
-                                                camera=cam)
-        sat, E = info["saturation"], truth.illuminant(GRID_NM)
+    m = pt.diag_capture(name, tmp)
+    cap, scene, cam, sat, E = (m[k] for k in ("cap", "scene", "cam", "saturation", "E"))
     texture.fit_blend_interface = spy
     try:
         texture.estimate_texture([cap], [scene], cam, saturation=sat, sharp_edges=False)

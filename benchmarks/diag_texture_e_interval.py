@@ -46,28 +46,15 @@ def coverage(E_true, E, lo, hi, wl):
 
 
 def one(name, tmp):
+    import probe_texture_geometry as pt
+
     from reflectfit.pipeline import texture
-    from reflectfit.sensors import default_camera
-    from reflectfit.spectra import GRID_NM, named_illuminant
+    from reflectfit.spectra import GRID_NM
     from reflectfit.spectral import common as sc
     from reflectfit.spectral.illuminant import estimate_illuminant
 
-    if name.startswith("probe"):
-        import probe_texture_geometry as pt
-
-        c = pt.draw(int(name[5:]))
-        m = pt.make_capture(c, tmp)
-        cap, scene, cam, sat, lamp = m["cap"], m["scene"], m["cam"], m["info"]["saturation"], m["lamp"]
-        E_true = (named_illuminant(lamp) if isinstance(lamp, str) else lamp)(GRID_NM)
-    else:
-        import bench_textures as bt
-
-        case = next(c for c in bt.CASES if c[0] == name)
-        cam = default_camera()
-        scene, _, truth, cap, info = bt.capture(name, case[1], case[2], case[3], tmp,
-                                                scene_name=case[5] if len(case) > 5 else "painted_sphere.xml",
-                                                camera=cam)
-        sat, E_true = info["saturation"], truth.illuminant(GRID_NM)
+    m = pt.diag_capture(name, tmp)
+    cap, scene, cam, sat, E_true = (m[k] for k in ("cap", "scene", "cam", "saturation", "E"))
     est = texture.estimate_texture([cap], [scene], cam, saturation=sat)
     d = est.diagnostics
     ys = [np.asarray(v, float) for v in d.get("y_iterations") or []]

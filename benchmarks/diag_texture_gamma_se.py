@@ -25,24 +25,12 @@ sys.path.insert(0, str(REPO / "benchmarks"))
 
 def one(name, tmp):
     """The numbers of one case (a dict)."""
+    import probe_texture_geometry as pt
+
     from reflectfit.pipeline import texture
-    from reflectfit.sensors import default_camera
 
-    if name.startswith("probe"):
-        import probe_texture_geometry as pt
-
-        c = pt.draw(int(name[5:]))
-        m = pt.make_capture(c, tmp)
-        cap, scene, cam, sat, gamma_true = m["cap"], m["scene"], m["cam"], m["info"]["saturation"], c["gamma"]
-    else:
-        import bench_textures as bt
-
-        case = next(c for c in bt.CASES if c[0] == name)
-        scene_name = case[5] if len(case) > 5 else "painted_sphere.xml"
-        cam = default_camera()
-        scene, _, truth, cap, info = bt.capture(name, case[1], case[2], case[3], tmp, scene_name=scene_name,
-                                                camera=cam)
-        sat, gamma_true = info["saturation"], float(truth.gamma)
+    m = pt.diag_capture(name, tmp)
+    cap, scene, cam, sat, gamma_true = (m[k] for k in ("cap", "scene", "cam", "saturation", "gamma"))
     est = texture.estimate_texture([cap], [scene], cam, saturation=sat)
     p, d = est.params, est.diagnostics
     hr = d.get("highlight_regions", {})

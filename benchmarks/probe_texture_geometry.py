@@ -138,6 +138,29 @@ def make_capture(c, tmp):
             "cap": cap, "info": info}
 
 
+def diag_capture(name, tmp):
+    """The capture of a diagnosis script's CASE: ``probeK`` (this probe's case K, :func:`make_capture`) or a case
+    of bench_textures.py (under D65, seed 0). Returns a dict: cap, scene, cam, saturation, gamma (the truth's γ),
+    E (the true lamp on GRID_NM)."""
+    from reflectfit.sensors import default_camera
+    from reflectfit.spectra import GRID_NM, named_illuminant
+
+    if name.startswith("probe"):
+        c = draw(int(name[5:]))
+        m = make_capture(c, tmp)
+        E = (named_illuminant(m["lamp"]) if isinstance(m["lamp"], str) else m["lamp"])(GRID_NM)
+        return {"cap": m["cap"], "scene": m["scene"], "cam": m["cam"], "saturation": m["info"]["saturation"],
+                "gamma": c["gamma"], "E": E}
+    import bench_textures as bt
+
+    case = next(c for c in bt.CASES if c[0] == name)
+    cam = default_camera()
+    scene, _, truth, cap, info = bt.capture(name, case[1], case[2], case[3], tmp,
+                                            scene_name=case[5] if len(case) > 5 else "painted_sphere.xml", camera=cam)
+    return {"cap": cap, "scene": scene, "cam": cam, "saturation": info["saturation"], "gamma": float(truth.gamma),
+            "E": truth.illuminant(GRID_NM)}
+
+
 def run(c, tmp, *, timeout=900):
     """Case ``c`` through the command line (:func:`make_capture`, then ``reflectfit estimate``), scored."""
     import bench_textures as bt
