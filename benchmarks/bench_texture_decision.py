@@ -114,8 +114,8 @@ def uniform_captures(tmp, quick):
             yy, xx = np.mgrid[0:H, 0:W]
             r2 = ((xx + 0.5 - W / 2) ** 2 + (yy + 0.5 - H / 2) ** 2) / ((W / 2) ** 2 + (H / 2) ** 2)
             for v in (0.1, 0.2):
-                yield (f"noisy sphere {W}×{H}, vignetting {100 * v:.0f} % at the corners", [img * (1 - v * r2)[..., None]],
-                       [load_scene(str(scene), cam)], cam, None)
+                yield (f"noisy sphere {W}×{H}, vignetting {100 * v:.0f} % at the corners",
+                       [img * (1 - v * r2)[..., None]], [load_scene(str(scene), cam)], cam, None)
 
 
 def painted_captures(tmp, quick):

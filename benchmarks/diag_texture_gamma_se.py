@@ -71,7 +71,8 @@ def main(argv=None):
                   f"{100 * err:+.2f} | {_fmt(math.log(1 + err) / rel if rel else math.nan, '{:+.1f}')} | "
                   f"{_fmt(math.log(1 + err) / curv if curv else math.nan, '{:+.1f}')} | "
                   f"{r['highlight_fit']} | {grids} | {_fmt(r['gamma_regions'])} | {passes} | "
-                  f"{_fmt(r['gamma_perpendicular'])} ({_fmt(100 * (r['perpendicular_rel_se'] or math.nan), '{:.1f}')}) |",
+                  f"{_fmt(r['gamma_perpendicular'])} "
+                  f"({_fmt(100 * (r['perpendicular_rel_se'] or math.nan), '{:.1f}')}) |",
                   flush=True)
             if args.json:
                 with open(args.json, "a") as f:

@@ -93,7 +93,8 @@ def test_a_light_stated_off_its_place_is_not_a_texture():
     (×1.22), so uniform; without the projection the 20 % light would be called textured."""
     d = np.linalg.norm(LIGHT)
     for frac in (0.1, 0.2):
-        data = _fit(lambda i, j: X, light_error=frac * d * np.array([0.6, -0.6, 0.53]) / np.linalg.norm([0.6, -0.6, 0.53]))
+        direction = np.array([0.6, -0.6, 0.53]) / np.linalg.norm([0.6, -0.6, 0.53])
+        data = _fit(lambda i, j: X, light_error=frac * d * direction)
         ev = TD.texture_evidence(*data)
         assert not ev.textured and ev.share == 0.0 and ev.level_p97 < 0.05, (frac, ev)
     try:

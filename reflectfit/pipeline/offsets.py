@@ -34,7 +34,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["OffsetEstimate", "dark_pixels", "estimate_offset", "offset_warning", "subtract_offsets", "MARGIN_PX", "MIN_DARK_PIXELS", "SIGNIFICANCE",
+__all__ = ["OffsetEstimate", "dark_pixels", "estimate_offset", "offset_warning", "subtract_offsets", "MARGIN_PX",
+           "MIN_DARK_PIXELS", "SIGNIFICANCE",
            "MIN_RELATIVE", "MIN_CLIPPED_SHARE"]
 
 #: Distance (pixels) a dark pixel keeps from any pixel that sees something lit.

@@ -110,7 +110,8 @@ uniform fit). With one x per pixel the model is not identified, so the geometric
    how far the estimator's own γ fits disagree (:func:`gamma_stderr_terms`): the texel refit's movement from its
    first pass, a level or region fit's distance from the block grids' median, and the perpendicular fit's
    distance beyond its own standard error. The curvature alone measures the noise only.
-7. **spectra** — E(λ) from y (:func:`reflectfit.spectral.illuminant.estimate_illuminant`, scaled as the uniform pipeline does);
+7. **spectra** — E(λ) from y (:func:`reflectfit.spectral.illuminant.estimate_illuminant`, scaled as the uniform
+   pipeline does);
    its 68 % interval is the envelope of the intervals of E from y and from the estimator's other estimates of y
    (the geometric fit's, the alternation's last, the harmonic blend's; :func:`_highlight_alternatives`), since a
    body varying under the highlight biases y beyond its noise. S(λ)
