@@ -97,11 +97,12 @@ def test_a_light_stated_off_its_place_is_not_a_texture():
         data = _fit(lambda i, j: X, light_error=frac * d * direction)
         ev = TD.texture_evidence(*data)
         assert not ev.textured and ev.share == 0.0 and ev.level_p97 < 0.05, (frac, ev)
+    saved = TD.PROJECT_LIGHT
     try:
         TD.PROJECT_LIGHT = False
         assert TD.texture_evidence(*data).textured
     finally:
-        TD.PROJECT_LIGHT = True
+        TD.PROJECT_LIGHT = saved
 
 
 def test_a_level_only_mottle_is_textured():
@@ -115,11 +116,12 @@ def test_a_level_only_mottle_is_textured():
     data = _fit(colour)
     ev = TD.texture_evidence(*data)
     assert ev.textured and ev.share > 0.1, ev
+    saved = TD.LEVEL_LOG_DIFF
     try:
         TD.LEVEL_LOG_DIFF = 0.4
         assert not TD.texture_evidence(*data).textured
     finally:
-        TD.LEVEL_LOG_DIFF = 0.2
+        TD.LEVEL_LOG_DIFF = saved
 
 
 def test_grey_print_on_a_paint_is_textured():

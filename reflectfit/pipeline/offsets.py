@@ -46,7 +46,8 @@ MIN_DARK_PIXELS = 30
 SIGNIFICANCE = 5.0
 #: ... and beyond this fraction of the object's signal in the band.
 MIN_RELATIVE = 1e-3
-#: A band whose dark pixels sit at its lowest value this often is read as clipped there (censored).
+#: A band whose dark pixels sit at its lowest value this often is read as clipped there (censored). Set once, not
+#: tuned: an unclipped normal band of ≥ 30 pixels has one pixel at its minimum (a share ≤ 1/30).
 MIN_CLIPPED_SHARE = 0.05
 
 

@@ -170,7 +170,9 @@ def _log_ratio_images(values, fit, geometry, rows, shapes, max_interface=MAX_INT
 def _light_level(g, rr, A, ok, level):
     """The part of ``level`` (the mean over bands of log(m / model) on the pixels ``ok``) that moving the point
     lights explains to first order: d log A_p / dL · δL, with A_p = ⟨Σ_l V cosθ_i / d²⟩ and
-    ∂(cosθ_i / d²)/∂L = (n − 3 cosθ_i l̂) / d³, δL (3 per light) and a constant fitted by least squares."""
+    ∂(cosθ_i / d²)/∂L = (n − 3 cosθ_i l̂) / d³, δL (3 per light) and a constant fitted by least squares. This is the
+    derivative of the point light's irradiance factor only, not of the BSDF (eq. (1) stays in the plugin); a spot
+    light's angular profile and an area lamp's extent are not in it (they are treated as point lights here)."""
     n = np.asarray(g.normal[rr][ok], np.float64)                         # (N, S, 3)
     l = np.asarray(g.light_dir[rr][ok], np.float64)                      # (N, S, L, 3)
     d = np.asarray(g.light_distance[rr][ok], np.float64)                 # (N, S, L)

@@ -210,9 +210,8 @@ def write_object_outputs(result, captures, camera, out):
     """Write the output files of :func:`estimate_object`'s result into ``out``: (file names, re-render relative
     RMSE per capture)."""
     if result.params.textured:
-        from .texture_report import write_texture_outputs
-
         from .offsets import subtract_offsets
+        from .texture_report import write_texture_outputs
 
         # the captures as fitted: less the offsets subtracted before the fit (diagnostics "offsets")
         captures = subtract_offsets(captures, (result.params.extra or {}).get("diagnostics", {}).get("offsets"))
